@@ -17,10 +17,14 @@ t ∈ [0, 1]):
   J0   = 10⁶ Σ e_i²(tf)      (Table III footnote *)
 
 Which L, and why: the footnote equates ∫ sqrt(Σ ė²) dt with ∫ sqrt(f_cᵀ f_c) dt, which only holds
-if f_c were ė alone; by eqs. 66–68 f_c = (ė, ë). Table IV's values (L ≈ 620 for the ISE gains
-after a π/4 step) are two orders of magnitude above anything ∫‖ė‖ can give (about the total
-angle travelled, a few rad), so Table IV was computed with (ė, ë): `L` follows eqs. 60/63 and
-Table IV (DESIGN §7); `L_de` is kept for reference.
+if f_c were ė alone; by eqs. 66–68 f_c = (ė, ë). Table IV's values (L = 620 for the ISE gains after
+the π/4 step) are far above anything ∫‖ė‖ can give (about the angle travelled: 2.3 rad for the
+ISE gains simulated at 4 kHz), so Table IV was computed with ë in it: `L` follows eqs. 60/63 and
+DESIGN §7; `L_de` is kept for reference. Simulated at 4 kHz with ė = −θ̇ measured and ë by finite
+differences, `L` ranks the five Table III gain sets exactly as Table IV does
+(ITAE > IAE > ITSE > ISE > PTL: 314, 172, 148, 101, 40) but is 3–10× below the printed values,
+which depend on how ë was differentiated in the paper's Simscape run (not stated); compare L
+between gain sets, not with the table's absolute numbers.
 
 ONI: eq. 59 defines r_on = L / r(x) with r = ‖x‖, but every row of Table IV satisfies
 ONI = L / ISE to the table's 4–5 digits (e.g. ISE row 619.8830 / 4843.8 = 0.12797 vs ISE 0.1280;
