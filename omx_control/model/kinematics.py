@@ -96,16 +96,39 @@ class DHKinematics:
         """Seed 000 eqs. (7)-(24): joint angles q (4,) placing the end effector at `position` (m, world frame)
         with `pitch` (rad). elbow 'up' is the branch with DH θ3 ≤ 0 (the upright pose of Fig. 1 is elbow-up).
 
-        θ1 = atan2(Y, X) (eq. 7; on the base axis, X = Y = 0, θ1 = 0 is taken). A uses X/cos θ1 (eq. 10) or
-        Y/sin θ1 (eq. 11), whichever divisor is larger. The half-angle quadratic (16) is solved in the
-        cancellation-free form of (17)-(18). Raises ValueError naming the reason: not finite, out of reach,
-        or a solution outside the joint limits.
+        θ1 = atan2(Y, X) first (eq. 7; on the base axis, X = Y = 0, θ1 = 0 is taken); when that gives no solution
+        within the limits, θ1 + π (the arm leaning back over its base, negative A) is tried. A uses X/cos θ1
+        (eq. 10) or Y/sin θ1 (eq. 11), whichever divisor is larger. The half-angle quadratic (16) is solved in
+        the cancellation-free form of (17)-(18). Raises ValueError naming the reason: not finite, out of
+        reach, or solutions only outside the joint limits.
         """
         position = _check_inputs(position, pitch)
         elbow = _elbow(elbow)
         x, y, z = position - self.base_offset
-        t234 = -float(pitch)
         t1 = math.atan2(y, x) if math.hypot(x, y) > 1e-12 else 0.0
+        errors = []
+        for azimuth in (t1, float(wrap_angle(t1 + math.pi))):
+            try:
+                branches = self._solve_arm_plane(azimuth, x, y, z, -float(pitch))
+            except ValueError as exc:
+                errors.append(exc)
+                continue
+            branch = [s for s in branches if (s[2] <= 0.0) == (elbow == "up")]
+            if not branch:
+                errors.append(ValueError(f"target out of reach with the elbow {elbow}"))
+                continue
+            q = wrap_angle(self.from_dh(branch[0]))
+            try:
+                _check_limits(q, lower, upper, joint_names)
+            except ValueError as exc:
+                errors.append(exc)
+                continue
+            return q
+        limit_errors = [e for e in errors if "limits" in str(e)]
+        raise (limit_errors or errors)[0]
+
+    def _solve_arm_plane(self, t1, x, y, z, t234):
+        """Eqs. (8)-(24) for a given θ1: the (up to two) DH solutions [θ1, θ2, θ3, θ4]."""
         c1, s1 = math.cos(t1), math.sin(t1)
         big_a = (x / c1 if abs(c1) >= abs(s1) else y / s1) - self.a4 * math.cos(t234)        # eqs. (10)/(11)
         big_b = z - self.d1 - self.a4 * math.sin(t234)                                       # eq. (9)
@@ -135,10 +158,7 @@ class DHKinematics:
             solutions.append(np.array([t1, t2, t3, t4]))
         if not solutions:
             raise ValueError("target out of reach: no real solution of seed 000 eq. (16)")
-        branch = [s for s in solutions if (s[2] <= 0.0) == (elbow == "up")] or solutions
-        q = wrap_angle(self.from_dh(branch[0]))
-        _check_limits(q, lower, upper, joint_names)
-        return q
+        return solutions
 
 
 @dataclass(frozen=True)
