@@ -269,7 +269,7 @@ def per_joint(value, n: int, name: str) -> np.ndarray:
 
 # ------------------------------------------------------------------------------------- electrical dynamics
 def dc_current_step(current_a, goal_current_a, velocity_rad_s, dt_s, resistance_ohm, inductance_h,
-                    back_emf_v_s_per_rad, loop_gain_ohm, supply_voltage_v=None):
+                    back_emf_v_s_per_rad, loop_gain_ohm, supply_voltage_v=None, return_slope=False):
     """Exact step of the armature current over dt with the goal and the joint velocity held.
 
     Seed 001 eq. (1) L dI/dt + R_a I + K_b q̇ = u with the servo's current loop eq. (33) u = β (I* − I),
@@ -279,7 +279,10 @@ def dc_current_step(current_a, goal_current_a, velocity_rad_s, dt_s, resistance_
 
     All arguments broadcast against `current_a` (A, shape (..., n)); velocity rad/s; dt s. Returns
     (I at the end of the step, mean I over the step), both A — the mean is the torque-producing current to
-    hold over the step (τ = K_m I, eq. (2)).
+    hold over the step (τ = K_m I, eq. (2)). With return_slope also ∂I_eq/∂q̇ (A·s/rad) of the piece the
+    current ends on: −K_b/(R_a+β) in the loop's linear range, −K_b/R_a at the supply limit — the back-EMF
+    damping the plant applies inside its RK4 stages (the electrical state settles in microseconds, so within
+    a substep I follows q̇ along that slope).
     """
     i0 = np.asarray(current_a, dtype=float)
     goal, dq = np.broadcast_arrays(np.asarray(goal_current_a, float), np.asarray(velocity_rad_s, float))
@@ -291,6 +294,8 @@ def dc_current_step(current_a, goal_current_a, velocity_rad_s, dt_s, resistance_
         e = np.exp(-a_lin * dt_s)
         i_end = i_lin + (i0 - i_lin) * e
         i_mean = i_lin + (i0 - i_lin) * (-np.expm1(-a_lin * dt_s)) / (a_lin * dt_s)
+        if return_slope:
+            return i_end, i_mean, np.broadcast_to(-kb / (r + beta), np.shape(i_end))
         return i_end, i_mean
     v = supply_voltage_v
     lo = goal - v / beta          # below lo the loop asks for more than +V: u = +V
@@ -325,6 +330,9 @@ def dc_current_step(current_a, goal_current_a, velocity_rad_s, dt_s, resistance_
         remaining = remaining - tau
         if not np.any(crosses):
             break
+    if return_slope:
+        saturated = (i < lo) | (i > hi) | ((i == lo) & (i_eq < lo)) | ((i == hi) & (i_eq > hi))
+        return i, charge / dt_s, np.where(saturated, -kb / r, -kb / (r + beta))
     return i, charge / dt_s
 
 
@@ -373,6 +381,8 @@ class ServoBank:
                         per_joint(d.back_emf_v_s_per_rad, n, "dc_motor.back_emf_v_s_per_rad"),
                         per_joint(d.current_loop_gain_ohm, n, "dc_motor.current_loop_gain_ohm"),
                         per_joint(d.supply_voltage_v, n, "dc_motor.supply_voltage_v") if d.saturate_voltage else None)
+        self.back_emf_damping = np.zeros(shape)
+        self._current_slope = np.zeros(shape)
         self.coulomb_nm = per_joint(params.coulomb_nm, n, "friction.coulomb_nm")
         self.viscous_nm_s_per_rad = per_joint(params.viscous_nm_s_per_rad, n, "friction.viscous_nm_s_per_rad")
         self.reboot()
@@ -445,17 +455,28 @@ class ServoBank:
     def motor_torque(self, dt_s: float, velocity_rad_s) -> np.ndarray:
         """Advance the motor by dt with q̇ held; returns the joint torque (N·m) to hold over the step.
 
-        ideal: τ = k_t · goal (clamped) at once (seed 000). dc_motor: `dc_current_step`, τ = K_m · mean I.
+        ideal: τ = k_t · goal (clamped) at once (seed 000). dc_motor: `dc_current_step`, τ = K_m · mean I;
+        it also sets `back_emf_damping` = −K_m ∂I/∂q̇ (N·m·s/rad, shape `shape`): within the step the torque
+        varies as −back_emf_damping · (q̇ − q̇_held), which the plant applies in its RK4 stages.
         """
         drive = self.output_enabled
         if self.motor_model == "ideal":
             self.present_current_a = np.where(drive, self.goal_current_a, 0.0)
             return self.torque_constant * self.present_current_a
         r, ind, kb, beta, v = self._dc
-        i_end, i_mean = dc_current_step(self.present_current_a, self.goal_current_a, velocity_rad_s, dt_s,
-                                        r, ind, kb, beta, v)
+        i_end, i_mean, slope = dc_current_step(self.present_current_a, self.goal_current_a, velocity_rad_s, dt_s,
+                                               r, ind, kb, beta, v, return_slope=True)
         self.present_current_a = np.where(drive, i_end, 0.0)
+        self._current_slope = np.where(drive, slope, 0.0)
+        self.back_emf_damping = -self.torque_constant * self._current_slope
         return self.torque_constant * np.where(drive, i_mean, 0.0)
+
+    def follow_velocity(self, velocity_start, velocity_end) -> None:
+        """dc_motor: after the plant's substep moved q̇ from the held value to its end value, move the present
+        current along the same slope (the electrical state is in equilibrium within microseconds)."""
+        if self.motor_model == "dc_motor":
+            self.present_current_a = self.present_current_a + self._current_slope * (
+                np.asarray(velocity_end) - np.asarray(velocity_start))
 
     def tick(self, dt_s: float) -> None:
         """Firmware timers after a period of dt: Bus Watchdog and overload detection (shutdown)."""

@@ -1,0 +1,246 @@
+"""The plant: arm rigid-body dynamics + XM430 servos, integrated one control period at a time.
+
+Pure (no ROS). The robot model (omx_control.model.RobotModel) and the servos (servo.ServoBank) are arguments,
+so the driver node, the GA tuner and the studies all run the same code. State q, q̇ has shape (n,) for one arm
+or (B, n) for a batch of B independent arms (leading batch axis: the tuner's population).
+
+Per period T = 1/rate: the servo gives the joint torque τ_m (ideal: held over T; dc_motor: per substep, the
+electrical state advanced exactly with q̇ held), then `substeps` steps h = T/substeps of classical RK4 on
+    M(q) q̈ + C(q, q̇) q̇ + G(q) = τ_m − τ_f(q̇)                     (seed 000 eq. 44, seed 001 eq. 2)
+with τ_m held over each substep; friction τ_f = b q̇ (inside every RK4 stage) + F_c sign(q̇) (held over the
+substep, never reversing the motion) when enabled. Joint limits are inelastic hard stops: after every substep
+q is clamped to [lower, upper] and the outward velocity zeroed; a joint resting on a stop whose acceleration
+points outward is held (q̈ = 0) and the free joints follow the reduced dynamics M_ff q̈_f = (τ − C q̇ − G)_f.
+The whole substep loop runs in one numba kernel over the batch, calling the model's own numba kernel
+(`RobotModel.forward_dynamics_kernel`), so the per-period Python overhead is a few calls.
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from .servo import ConfigError, ServoBank
+
+_JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+
+@nb.njit(**_JIT)
+def _accel(fd, q, dq, tau, free, mapped, a_map, a_inv, args, scratch, qc, dqc, tauc, ddqc, ddq):
+    """q̈ (robot coordinates) into ddq; robots with a chain_map are mapped to the URDF chain and back."""
+    n = q.shape[0]
+    ws, b, c, g = scratch
+    if not mapped:
+        fd(q, dq, tau, free, args[0], args[1], args[2], args[3], args[4], args[5], args[6], ddq, ws, b, c, g)
+        return
+    for i in range(n):
+        acc_q = 0.0
+        acc_v = 0.0
+        acc_t = 0.0
+        for j in range(n):
+            acc_q += a_map[i, j] * q[j]
+            acc_v += a_map[i, j] * dq[j]
+            acc_t += a_inv[j, i] * tau[j]
+        qc[i], dqc[i], tauc[i] = acc_q, acc_v, acc_t
+    fd(qc, dqc, tauc, free, args[0], args[1], args[2], args[3], args[4], args[5], args[6], ddqc, ws, b, c, g)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += a_inv[i, j] * ddqc[j]
+        ddq[i] = acc
+
+
+@nb.njit(**_JIT)
+def _stage(fd, q, dq, tau, viscous, damp, v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc,
+           ddqc, ddq):
+    """q̈ for one RK4 stage: held motor torque (and held Coulomb term) minus viscous friction b q̇ minus the
+    motor's back-EMF damping d (q̇ − q̇_held)."""
+    for i in range(q.shape[0]):
+        tmp[i] = tau[i] - viscous[i] * dq[i] - damp[i] * (dq[i] - v0[i])
+    _accel(fd, q, dq, tmp, free, mapped, a_map, a_inv, args, scratch, qc, dqc, tauc, ddqc, ddq)
+
+
+@nb.njit(**_JIT)
+def integrate_period(fd, args, scratch, q, dq, tau, damp, h, nsub, lower, upper, viscous, coulomb, mapped, a_map,
+                     a_inv, hold_at_stops):
+    """Advance every arm of the batch by nsub RK4 substeps of h seconds with τ (B, n) held; in place.
+    damp (B, n) N·m·s/rad: the motor torque's slope against q̇ within a substep (dc_motor back-EMF; 0 = ideal).
+
+    fd: the model's numba forward-dynamics kernel, args its model arrays (RobotModel.forward_dynamics_kernel),
+    scratch = (workspace, b, c, g) its scratch arrays.
+    q, dq (B, n) rad, rad/s; lower/upper (n,) rad; viscous (n,) N·m·s/rad, coulomb (n,) N·m (zeros = off).
+    """
+    nb_arms, n = q.shape
+    free = np.ones(n, dtype=np.bool_)
+    tq = np.empty(n)
+    k1v, k2v, k3v, k4v = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    qs, vs, tmp = np.empty(n), np.empty(n), np.empty(n)
+    qc, dqc, tauc, ddqc = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    v0 = np.empty(n)
+    for s in range(nb_arms):
+        qa, va = q[s], dq[s]
+        for _k in range(nsub):
+            for i in range(n):
+                v0[i] = va[i]
+                sgn = 1.0 if va[i] > 0.0 else (-1.0 if va[i] < 0.0 else 0.0)
+                tq[i] = tau[s, i] - coulomb[i] * sgn
+                free[i] = True
+            # joints resting on a stop and pushed outward are held (reduced dynamics of the free ones)
+            if hold_at_stops:
+                for _it in range(n + 1):    # at most n joints can become held
+                    _stage(fd, qa, va, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k1v)
+                    changed = False
+                    for i in range(n):
+                        if free[i] and ((qa[i] <= lower[i] and va[i] <= 0.0 and k1v[i] < 0.0)
+                                        or (qa[i] >= upper[i] and va[i] >= 0.0 and k1v[i] > 0.0)):
+                            free[i] = False
+                            va[i] = 0.0
+                            changed = True
+                    if not changed:
+                        break
+            else:
+                _stage(fd, qa, va, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k1v)
+            # classical RK4 on (q, q̇); k1 computed above with the final hold set
+            for i in range(n):
+                qs[i] = qa[i] + 0.5 * h * va[i]
+                vs[i] = va[i] + 0.5 * h * k1v[i]
+            _stage(fd, qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k2v)
+            for i in range(n):
+                k2q = va[i] + 0.5 * h * k1v[i]
+                qs[i] = qa[i] + 0.5 * h * k2q
+                vs[i] = va[i] + 0.5 * h * k2v[i]
+            _stage(fd, qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k3v)
+            for i in range(n):
+                k3q = va[i] + 0.5 * h * k2v[i]
+                qs[i] = qa[i] + h * k3q
+                vs[i] = va[i] + h * k3v[i]
+            _stage(fd, qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k4v)
+            for i in range(n):
+                k2q = va[i] + 0.5 * h * k1v[i]
+                k3q = va[i] + 0.5 * h * k2v[i]
+                k4q = va[i] + h * k3v[i]
+                qa[i] += h / 6.0 * (va[i] + 2.0 * k2q + 2.0 * k3q + k4q)
+                va[i] += h / 6.0 * (k1v[i] + 2.0 * k2v[i] + 2.0 * k3v[i] + k4v[i])
+                if coulomb[i] > 0.0 and v0[i] * va[i] < 0.0:
+                    va[i] = 0.0                        # Coulomb friction stops a joint, never reverses it
+                # inelastic hard stop
+                if qa[i] < lower[i]:
+                    qa[i] = lower[i]
+                    if va[i] < 0.0:
+                        va[i] = 0.0
+                elif qa[i] > upper[i]:
+                    qa[i] = upper[i]
+                    if va[i] > 0.0:
+                        va[i] = 0.0
+
+
+class Plant:
+    """An arm (or a batch of B arms) driven by a ServoBank, advanced one control period per `step()`.
+
+    robot: RobotModel (the plant's truth; `payload_kg` adds a point mass at the end effector, for model
+    mismatch). servos: ServoBank whose `shape` is (n,) or (B, n); it holds the goal currents. rate_hz: the
+    control rate (period T = 1/rate); substeps: RK4 steps per period. q0, dq0: initial state, broadcast to
+    the servos' shape (rad, rad/s). friction: apply the servo config's viscous + Coulomb friction.
+    """
+
+    def __init__(self, robot, servos: ServoBank, *, rate_hz: float, substeps: int = 4, q0=None, dq0=None,
+                 payload_kg: float = 0.0, friction: bool = False):
+        if not np.isfinite(rate_hz) or rate_hz <= 0:
+            raise ConfigError(f"rate must be > 0 Hz, got {rate_hz!r}")
+        if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+            raise ConfigError(f"substeps must be an integer >= 1, got {substeps!r}")
+        if not np.isfinite(payload_kg) or payload_kg < 0:
+            raise ConfigError(f"payload must be >= 0 kg, got {payload_kg!r}")
+        if servos.n != robot.n:
+            raise ConfigError(f"{servos.n} servos for the {robot.n} joints of robot {robot.name!r}")
+        self.robot = robot.with_payload(float(payload_kg)) if payload_kg else robot
+        self.servos = servos
+        self.rate_hz = float(rate_hz)
+        self.period_s = 1.0 / self.rate_hz
+        self.substeps = int(substeps)
+        self.friction = bool(friction)
+        self.shape = servos.shape
+        n = robot.n
+        q0 = np.zeros(n) if q0 is None else np.asarray(q0, dtype=float)
+        dq0 = np.zeros(n) if dq0 is None else np.asarray(dq0, dtype=float)
+        try:
+            q = np.broadcast_to(q0, self.shape)
+            dq = np.broadcast_to(dq0, self.shape)
+        except ValueError:
+            raise ConfigError(f"initial positions of shape {q0.shape} do not fit {self.shape} joints") from None
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+            raise ConfigError("initial positions and velocities must be finite")
+        lower, upper = np.asarray(self.robot.lower, float), np.asarray(self.robot.upper, float)
+        if np.any(q < lower - 1e-9) or np.any(q > upper + 1e-9):
+            raise ConfigError(f"initial positions {np.asarray(q0).tolist()} rad outside the joint limits "
+                              f"[{lower.tolist()}, {upper.tolist()}]")
+        self._q = np.ascontiguousarray(np.clip(q, lower, upper).reshape(-1, n))
+        self._dq = np.ascontiguousarray(dq.reshape(-1, n)).copy()
+        self._lower, self._upper = np.ascontiguousarray(lower), np.ascontiguousarray(upper)
+        zeros = np.zeros(n)
+        self._viscous = servos.viscous_nm_s_per_rad.copy() if self.friction else zeros
+        self._coulomb = servos.coulomb_nm.copy() if self.friction else zeros.copy()
+        self._fd, self._args, make_workspace = self.robot.forward_dynamics_kernel()
+        self._scratch = (make_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty(n))
+        cmap = getattr(self.robot, "chain_map", None)
+        self._mapped = cmap is not None
+        self._a_map = np.eye(n) if cmap is None else np.ascontiguousarray(cmap, dtype=float)
+        self._a_inv = np.eye(n) if cmap is None else np.ascontiguousarray(np.linalg.inv(cmap))
+        # the model kernel holds joints in chain coordinates: with a chain_map, stops only clamp
+        self._hold = not self._mapped
+        self._no_damping = np.zeros_like(self._q)
+        self.time_s = 0.0
+        self.steps = 0
+
+    # ---------------------------------------------------------------------------------------------- state
+    @property
+    def q(self) -> np.ndarray:
+        """Joint positions, rad, shape (n,) or (B, n) (a copy)."""
+        return self._q.reshape(self.shape).copy()
+
+    @property
+    def dq(self) -> np.ndarray:
+        """Joint velocities, rad/s, shape (n,) or (B, n) (a copy)."""
+        return self._dq.reshape(self.shape).copy()
+
+    def set_state(self, q, dq=None) -> None:
+        """Place the arm(s) at q (rad), q̇ (rad/s, default 0); positions are clamped into the limits."""
+        n = self.robot.n
+        self._q[...] = np.clip(np.broadcast_to(np.asarray(q, float), self.shape).reshape(-1, n),
+                               self._lower, self._upper)
+        self._dq[...] = 0.0 if dq is None else np.broadcast_to(np.asarray(dq, float), self.shape).reshape(-1, n)
+
+    def report(self):
+        """(position rad, velocity rad/s, present current A, effort N·m) as the servos report them."""
+        return self.servos.report(self._q.reshape(self.shape), self._dq.reshape(self.shape))
+
+    # ----------------------------------------------------------------------------------------------- time
+    def write_goal_current(self, goal_current_a) -> np.ndarray:
+        """Goal Current bus write (A, shape of the servos); returns the accepted mask (see ServoBank)."""
+        return self.servos.write_goal_current(goal_current_a)
+
+    def step(self, goal_current_a=None) -> None:
+        """Advance one control period (optionally writing a goal current first), then the firmware timers."""
+        if goal_current_a is not None:
+            self.servos.write_goal_current(goal_current_a)
+        n = self.robot.n
+        h = self.period_s / self.substeps
+        servos = self.servos
+        if servos.motor_model == "ideal":
+            tau = np.ascontiguousarray(servos.motor_torque(self.period_s, self._dq.reshape(self.shape)),
+                                       dtype=float).reshape(-1, n)
+            integrate_period(self._fd, self._args, self._scratch, self._q, self._dq, tau, self._no_damping, h,
+                             self.substeps, self._lower, self._upper, self._viscous, self._coulomb, self._mapped,
+                             self._a_map, self._a_inv, self._hold)
+        else:
+            for _ in range(self.substeps):
+                dq_start = self._dq.copy()
+                tau = np.ascontiguousarray(servos.motor_torque(h, dq_start.reshape(self.shape)),
+                                           dtype=float).reshape(-1, n)
+                damp = np.ascontiguousarray(servos.back_emf_damping, dtype=float).reshape(-1, n)
+                integrate_period(self._fd, self._args, self._scratch, self._q, self._dq, tau, damp, h, 1,
+                                 self._lower, self._upper, self._viscous, self._coulomb, self._mapped, self._a_map,
+                                 self._a_inv, self._hold)
+                servos.follow_velocity(dq_start.reshape(self.shape), self._dq.reshape(self.shape))
+        servos.tick(self.period_s)
+        self.steps += 1
+        self.time_s = self.steps * self.period_s

@@ -1,0 +1,207 @@
+"""Plant (omx_sim_driver.plant): arm + servos integrator, no ROS.
+
+Free fall is checked against an independent Pinocchio ABA + RK4 integration of the same URDF; holding,
+joint stops, payload, friction, batch independence and the dc_motor coupling each get their own test.
+"""
+import numpy as np
+import pytest
+
+from omx_control.config import config_path
+from omx_control.model import load_robot
+from omx_sim_driver.plant import Plant
+from omx_sim_driver.servo import ConfigError, ServoBank, load_servo_params
+
+ROBOT = load_robot("omx_x")
+XM = load_servo_params("xm430_w350")
+Q_START = np.array([0.0, -1.0, 1.0, 0.0])
+
+
+def make_plant(shape=(4,), rate=1000.0, substeps=4, q0=Q_START, motor_model="ideal", **kw):
+    servos = ServoBank(XM, shape, motor_model=motor_model)
+    return Plant(ROBOT, servos, rate_hz=rate, substeps=substeps, q0=q0, **kw)
+
+
+def pinocchio_free_fall(q0, duration, h=1e-4):
+    """Reference: Pinocchio ABA (τ = 0) + classical RK4 with step h; returns t (K,), q (K, 4) every h."""
+    import pinocchio as pin
+    model = pin.buildModelFromUrdf(str(config_path("robots", "omx_x.urdf")))
+    data = model.createData()
+    f = lambda q, v: pin.aba(model, data, q, v, np.zeros(model.nv)).copy()
+    q, v = np.array(q0, float), np.zeros(model.nv)
+    ts, qs = [0.0], [q.copy()]
+    for k in range(int(round(duration / h))):
+        a1 = f(q, v)
+        a2 = f(q + h / 2 * v, v + h / 2 * a1)
+        a3 = f(q + h / 2 * (v + h / 2 * a1), v + h / 2 * a2)
+        a4 = f(q + h * (v + h / 2 * a2), v + h * a3)
+        q = q + h / 6 * (v + 2 * (v + h / 2 * a1) + 2 * (v + h / 2 * a2) + (v + h * a3))
+        v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        ts.append((k + 1) * h)
+        qs.append(q.copy())
+    return np.array(ts), np.array(qs)
+
+
+def test_free_fall_matches_pinocchio_aba_rk4_within_1e_4_rad():
+    duration = 0.5
+    t_ref, q_ref = pinocchio_free_fall(Q_START, duration)
+    inside = np.all((q_ref >= ROBOT.lower) & (q_ref <= ROBOT.upper), axis=1)
+    # until a joint reaches a limit (the last reference sample still inside them)
+    t_end = t_ref[np.argmin(inside) - 1] if not inside.all() else duration
+    plant = make_plant()
+    errors = []
+    while plant.time_s + plant.period_s <= t_end + 1e-12:
+        plant.step(np.zeros(4))
+        k = int(round(plant.time_s / 1e-4))
+        errors.append(np.max(np.abs(plant.q - q_ref[k])))
+    assert len(errors) >= 50                    # the comparison covered at least 50 ms
+    assert max(errors) <= 1e-4
+    assert np.max(np.abs(plant.q - Q_START)) > 0.05       # it really fell
+
+
+def test_holding_with_gravity_torque_drifts_less_than_1e_4_rad_in_2_s():
+    plant = make_plant()
+    kt = plant.servos.torque_constant
+    for _ in range(2000):
+        plant.step(ROBOT.gravity(plant.q) / kt)
+    assert np.max(np.abs(plant.q - Q_START)) <= 1e-4
+
+
+def test_joint_stop_holds_a_falling_joint_within_0_01_rad_of_its_limit():
+    # joint2 at -1.4 falls towards its -1.5 stop under gravity with no torque
+    q0 = np.array([0.0, -1.4, 0.0, 0.0])
+    plant = make_plant(q0=q0)
+    worst = 0.0
+    for _ in range(1500):
+        plant.step(np.zeros(4))
+        q = plant.q
+        worst = max(worst, np.max(ROBOT.lower - q), np.max(q - ROBOT.upper))
+    assert worst <= 0.01
+    assert plant.q[1] == pytest.approx(ROBOT.lower[1], abs=1e-9)       # resting on the stop
+    assert plant.dq[1] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_joint_stop_reduced_dynamics_let_the_free_joints_move():
+    # joint2 pinned on its stop: the other joints must still obey the reduced dynamics (joint4 swings)
+    q0 = np.array([0.0, -1.5, 0.0, 0.0])
+    plant = make_plant(q0=q0)
+    plant.step(np.zeros(4))
+    free = np.array([True, False, True, True])
+    ddq = ROBOT.forward_dynamics(q0, np.zeros(4), np.zeros(4), free=free)
+    T = plant.period_s
+    assert plant.q[1] == pytest.approx(-1.5, abs=1e-12)
+    # q(T) ≈ q0 + ½ q̈ T² for the free joints (start from rest)
+    assert plant.q[[0, 2, 3]] - q0[[0, 2, 3]] == pytest.approx(0.5 * ddq[[0, 2, 3]] * T ** 2, rel=1e-2, abs=1e-10)
+
+
+def test_joint_stop_releases_when_pushed_back_inward():
+    q0 = np.array([0.0, -1.5, 0.0, 0.0])
+    plant = make_plant(q0=q0)
+    push = np.zeros(4)
+    push[1] = 2.0                              # 3.56 N·m inward on joint2, more than gravity
+    for _ in range(100):
+        plant.step(push)
+    assert plant.q[1] > -1.5 + 0.05
+
+
+def test_batch_of_arms_equals_single_arm_runs():
+    q0 = np.array([[0.0, -1.0, 1.0, 0.0], [0.3, 0.2, -0.4, 0.5], [0.0, -1.4, 0.0, 0.0]])
+    goals = np.array([[0.0, 0.0, 0.0, 0.0], [0.5, -0.2, 0.1, 0.05], [0.0, 0.0, 0.0, 0.0]])
+    batch = make_plant(shape=(3, 4), q0=q0)
+    singles = [make_plant(q0=q0[b]) for b in range(3)]
+    for _ in range(300):
+        batch.step(goals)
+        for b, p in enumerate(singles):
+            p.step(goals[b])
+    for b, p in enumerate(singles):
+        np.testing.assert_array_equal(batch.q[b], p.q)
+        np.testing.assert_array_equal(batch.dq[b], p.dq)
+
+
+def test_payload_adds_gravity_load():
+    plant = make_plant(payload_kg=0.5)
+    kt = plant.servos.torque_constant
+    for _ in range(200):
+        plant.step(ROBOT.gravity(plant.q) / kt)          # nominal compensation, heavier plant: it sags
+    assert np.max(np.abs(plant.q - Q_START)) > 1e-3
+    assert plant.robot.payload_kg == 0.5
+
+
+def test_viscous_and_coulomb_friction_remove_joint1_angular_momentum():
+    """Joint1's axis is vertical, so gravity exerts no moment about it: its momentum p1 = (M q̇)_1 changes only
+    by the motor torque (zero here) and friction, dp1/dt = −(b q̇1 + F_c sign q̇1); without friction it is
+    conserved."""
+    q0 = np.array([0.0, 0.3, 0.2, 0.1])
+    kt = 1.78
+    plant = make_plant(q0=q0, friction=True)
+    plant.set_state(q0, [2.0, 0.0, 0.0, 0.0])
+    hold = np.array([0.0, *(ROBOT.gravity(q0)[1:] / kt)])
+    p0 = (ROBOT.mass_matrix(plant.q) @ plant.dq)[0]
+    plant.step(hold)
+    p1 = (ROBOT.mass_matrix(plant.q) @ plant.dq)[0]
+    expected = -(XM.viscous_nm_s_per_rad * 2.0 + XM.coulomb_nm)
+    assert (p1 - p0) / plant.period_s == pytest.approx(expected, rel=0.02)
+    for _ in range(1999):
+        plant.step(hold)
+    assert abs(plant.dq[0]) < 1e-3                         # brought to rest
+    free = make_plant(q0=q0)
+    free.set_state(q0, [2.0, 0.0, 0.0, 0.0])
+    for _ in range(200):
+        free.step(hold)
+    assert (ROBOT.mass_matrix(free.q) @ free.dq)[0] == pytest.approx(p0, rel=1e-6)
+
+
+def test_dc_motor_plant_matches_a_stiff_solver_of_seed_001_eqs_1_2_33():
+    """The coupled system L İ + R_a I + K_b q̇ = β(I* − I), M q̈ + C q̇ + G = K_m I, solved independently
+    with scipy's Radau (stiff, tight tolerances) on the full state (q, q̇, I)."""
+    import dataclasses
+    from scipy.integrate import solve_ivp
+    params = dataclasses.replace(XM, dc_motor=dataclasses.replace(XM.dc_motor, saturate_voltage=False))
+    dc = Plant(ROBOT, ServoBank(params, (4,), motor_model="dc_motor"), rate_hz=1000, substeps=4, q0=Q_START)
+    goal = ROBOT.gravity(Q_START) / 1.78 + np.array([0.05, 0.05, 0.02, 0.01])
+    d = params.dc_motor
+    r, ind, kb, beta = d.resistance_ohm, d.inductance_h, d.back_emf_v_s_per_rad, d.current_loop_gain_ohm
+
+    def rhs(_t, x):
+        q, dq, i = x[:4], x[4:8], x[8:]
+        di = (beta * (goal - i) - r * i - kb * dq) / ind
+        return np.concatenate([dq, ROBOT.forward_dynamics(q, dq, 1.78 * i), di])
+
+    duration = 0.2
+    ref = solve_ivp(rhs, (0.0, duration), np.concatenate([Q_START, np.zeros(8)]), method="Radau",
+                    rtol=1e-10, atol=1e-12, t_eval=np.arange(1, 201) * 1e-3)
+    errors = []
+    for k in range(200):
+        dc.step(goal)
+        errors.append(np.max(np.abs(dc.q - ref.y[:4, k])))
+    assert np.max(np.abs(dc.q - Q_START)) > 0.02           # it moved
+    assert max(errors) <= 1e-4
+
+
+def test_dc_motor_saturated_current_follows_the_speed_torque_line():
+    """Goal at the Current Limit with |u| <= 12 V: I = (12 − K_b q̇)/R_a (the motor's speed-torque line), so the
+    joint cannot exceed 12/K_b = 5.09 rad/s (48.6 rpm; 46 rpm at 12 V with the friction current)."""
+    q0 = np.array([-3.0, 0.3, 0.2, 0.1])
+    plant = Plant(ROBOT, ServoBank(XM, (4,), motor_model="dc_motor"), rate_hz=1000, substeps=4, q0=q0)
+    hold = np.array([3.0, *(ROBOT.gravity(q0)[1:] / 1.78)])
+    d = XM.dc_motor
+    speeds, gaps = [], []
+    for _ in range(100):
+        plant.step(hold)
+        dq1, current = plant.dq[0], plant.report()[2][0]
+        speeds.append(dq1)
+        gaps.append(abs(current - (d.supply_voltage_v - d.back_emf_v_s_per_rad * dq1) / d.resistance_ohm))
+    v = d.supply_voltage_v / d.back_emf_v_s_per_rad
+    assert max(gaps) < 1e-3 * 2.3                            # on the line within 0.1 % of the stall current
+    assert speeds[0] > 0.1 and max(speeds) <= v * (1 + 1e-9)
+    assert speeds[-1] > 0.9 * v
+
+
+def test_bad_plant_parameters_raise_config_error():
+    with pytest.raises(ConfigError, match="rate"):
+        make_plant(rate=-1.0)
+    with pytest.raises(ConfigError, match="substeps"):
+        make_plant(substeps=0)
+    with pytest.raises(ConfigError, match="outside the joint limits"):
+        make_plant(q0=[0.0, 2.0, 0.0, 0.0])
+    with pytest.raises(ConfigError, match="payload"):
+        make_plant(payload_kg=-1.0)
