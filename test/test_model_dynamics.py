@@ -4,6 +4,7 @@ import pinocchio as pin
 import pytest
 
 from omx_control.model import load_robot
+from omx_control.model.pinocchio_ref import pinocchio_model
 from omx_control.references import PolynomialMove
 
 N_SAMPLES = 1000
@@ -17,9 +18,7 @@ def omx():
 
 @pytest.fixture(scope="module")
 def reference(omx):
-    model = pin.buildModelFromUrdf(str(omx.urdf_path))
-    model.gravity.linear = omx.gravity_vector
-    return model, model.createData()
+    return pinocchio_model(omx)
 
 
 @pytest.fixture(scope="module")
@@ -135,9 +134,7 @@ def test_fig3_verification_trajectory_torques_match_rnea(omx, reference):
 @pytest.mark.parametrize("name", ["pelican", "chen2003"])
 def test_two_dof_models_match_pinocchio_in_chain_angles(name):
     robot = load_robot(name)
-    model = pin.buildModelFromUrdf(str(robot.urdf_path))
-    model.gravity.linear = robot.gravity_vector
-    data = model.createData()
+    model, data = pinocchio_model(robot)
     rng = np.random.default_rng(5)
     for _ in range(50):
         q, dq, ddq = rng.uniform(-3, 3, 2), rng.uniform(-3, 3, 2), rng.uniform(-9, 9, 2)
