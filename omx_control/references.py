@@ -240,3 +240,57 @@ class TrajectoryReference:
         dqd = np.where(rest, 0.0, dqd / h)
         ddqd = np.where(rest, 0.0, ddqd / (h * h))
         return qd, dqd, ddqd
+
+
+class ReferenceSchedule:
+    """The reference a controller tracks, and the rules for replacing it (DESIGN §5, issue 4).
+
+    - `hold(q, t)`: rest at q from t (the first measured position: a bumpless start);
+    - `goal(q_goal, t)`: a step to q_goal (goal_duration 0) or a 4-5-6-7 move from the current θd;
+    - `trajectory(...)`: a TrajectoryReference starting from the current (θd, θ̇d, θ̈d);
+    - `sample(t)`: (θd, θ̇d, θ̈d), each (n,).
+    Goals outside [lower, upper] (rad) raise ValueError naming the joint; the current reference
+    then stays. Times are seconds on the controller's clock (sample stamps).
+    """
+
+    def __init__(self, lower, upper, joint_names, goal_duration=0.0):
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self.joint_names = tuple(joint_names)
+        self.goal_duration = float(goal_duration)
+        self.active = None
+
+    def check_limits(self, q, what):
+        """ValueError naming the first joint of q (..., n) rad outside [lower, upper]."""
+        q = np.asarray(q, dtype=float)
+        for i, name in enumerate(self.joint_names):
+            bad = q[..., i][(q[..., i] < self.lower[i]) | (q[..., i] > self.upper[i])]
+            if bad.size:
+                raise ValueError(f"{what} puts {name} at {bad.flat[0]:.4f} rad, outside its limits "
+                                 f"[{self.lower[i]:.4f}, {self.upper[i]:.4f}] rad")
+
+    def hold(self, q, t):
+        self.active = StepReference(np.array(q, dtype=float), t)
+
+    def sample(self, t):
+        return self.active.sample(t)
+
+    def goal(self, q_goal, t):
+        """Replace the reference by a move to q_goal (n,) rad starting at t s."""
+        q_goal = np.asarray(q_goal, dtype=float)
+        if not np.all(np.isfinite(q_goal)):
+            raise ValueError("goal contains NaN or inf")
+        self.check_limits(q_goal, "goal")
+        q_now = self.active.sample(t)[0] if self.active is not None else q_goal
+        self.active = move_to(q_now, q_goal, self.goal_duration, t)
+        return self.active
+
+    def trajectory(self, time_from_start, positions, velocities, accelerations, t_start, t_now):
+        """Replace the reference by a trajectory whose time_from_start counts from t_start s; the
+        first segment starts from the current reference sampled at t_start (rad, rad/s, rad/s²)."""
+        start = self.active.sample(max(t_start, t_now)) if self.active is not None else None
+        reference = TrajectoryReference(time_from_start, positions, velocities, accelerations,
+                                        t0=t_start, start=start)
+        self.check_limits(reference.positions, "trajectory")
+        self.active = reference
+        return reference

@@ -132,3 +132,46 @@ def test_trajectory_starts_from_the_given_state_and_holds_the_last_point():
 def test_bad_trajectories_are_refused_with_the_reason(kwargs, reason):
     with pytest.raises(ValueError, match=reason):
         TrajectoryReference(**kwargs)
+
+
+from omx_control.references import ReferenceSchedule  # noqa: E402
+
+LOWER = np.array([-np.pi, -1.5, -1.5, -1.7])  # OM-X limits (PARAMETERS.md)
+UPPER = np.array([np.pi, 1.5, 1.4, 1.97])
+NAMES = ("joint1", "joint2", "joint3", "joint4")
+
+
+def test_schedule_holds_first_position_then_steps_to_a_goal():
+    schedule = ReferenceSchedule(LOWER, UPPER, NAMES)
+    schedule.hold([0.1, 0.2, 0.3, 0.4], 0.0)
+    assert schedule.sample(5.0)[0] == pytest.approx([0.1, 0.2, 0.3, 0.4])
+    schedule.goal([np.pi / 4, -np.pi / 4, -np.pi / 4, -np.pi / 4], 1.0)
+    qd, dqd, _ = schedule.sample(1.0)
+    assert qd == pytest.approx([np.pi / 4, -np.pi / 4, -np.pi / 4, -np.pi / 4]) and not dqd.any()
+
+
+def test_schedule_goal_duration_makes_a_4567_move_from_the_current_reference():
+    schedule = ReferenceSchedule(LOWER, UPPER, NAMES, goal_duration=2.0)
+    schedule.hold(np.zeros(4), 0.0)
+    schedule.goal([0.4, 0.4, 0.4, 0.4], 10.0)
+    assert schedule.sample(11.0)[0] == pytest.approx([0.2] * 4)   # s(½) = ½
+    assert schedule.sample(12.0)[0] == pytest.approx([0.4] * 4)
+
+
+def test_schedule_refuses_a_goal_outside_the_limits_and_keeps_the_current_one():
+    schedule = ReferenceSchedule(LOWER, UPPER, NAMES)
+    schedule.hold(np.zeros(4), 0.0)
+    with pytest.raises(ValueError, match=r"joint3 at 1\.6000 rad, outside its limits \[-1\.5000, 1\.4000\]"):
+        schedule.goal([0.0, 0.0, 1.6, 0.0], 1.0)
+    assert schedule.sample(2.0)[0] == pytest.approx(np.zeros(4))
+
+
+def test_schedule_trajectory_starts_from_the_current_reference():
+    schedule = ReferenceSchedule(LOWER, UPPER, NAMES)
+    schedule.hold([0.2, 0.0, 0.0, 0.0], 0.0)
+    schedule.trajectory([1.0], [[0.4, 0.0, 0.0, 0.0]], [[0.0] * 4], [[0.0] * 4], 3.0, 3.0)
+    assert schedule.sample(3.0)[0] == pytest.approx([0.2, 0, 0, 0])
+    assert schedule.sample(3.5)[0] == pytest.approx([0.3, 0, 0, 0])
+    with pytest.raises(ValueError, match="trajectory puts joint2"):
+        schedule.trajectory([1.0], [[0.0, 2.0, 0.0, 0.0]], None, None, 4.0, 4.0)
+    assert schedule.sample(4.0)[0] == pytest.approx([0.4, 0, 0, 0])
