@@ -30,7 +30,7 @@ def _accel(fd, q, dq, tau, free, mapped, a_map, a_inv, args, scratch, qc, dqc, t
     n = q.shape[0]
     ws, b, c, g = scratch
     if not mapped:
-        fd(q, dq, tau, free, args[0], args[1], args[2], args[3], args[4], args[5], args[6], ddq, ws, b, c, g)
+        fd(q, dq, tau, free, *args, ddq, ws, b, c, g)
         return
     for i in range(n):
         acc_q = 0.0
@@ -41,7 +41,7 @@ def _accel(fd, q, dq, tau, free, mapped, a_map, a_inv, args, scratch, qc, dqc, t
             acc_v += a_map[i, j] * dq[j]
             acc_t += a_inv[j, i] * tau[j]
         qc[i], dqc[i], tauc[i] = acc_q, acc_v, acc_t
-    fd(qc, dqc, tauc, free, args[0], args[1], args[2], args[3], args[4], args[5], args[6], ddqc, ws, b, c, g)
+    fd(qc, dqc, tauc, free, *args, ddqc, ws, b, c, g)
     for i in range(n):
         acc = 0.0
         for j in range(n):
