@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +38,7 @@ class Chain:
     lower: np.ndarray       # (n,) URDF limits, rad
     upper: np.ndarray
     velocity: np.ndarray    # (n,) rad/s
+    joint_kind: np.ndarray  # (n,) int64 flags for the kernels (dynamics.AXIS_GENERAL, JOINT_NEGATIVE, JOINT_ROTATED)
 
     @property
     def n(self) -> int:
@@ -55,8 +56,7 @@ class Chain:
         m, c, inertia = _merge_bodies(self.mass[-1], self.com[-1], self.inertia[-1], mass_kg, where, np.zeros((3, 3)))
         mass, com, inertias = self.mass.copy(), self.com.copy(), self.inertia.copy()
         mass[-1], com[-1], inertias[-1] = m, c, inertia
-        return _frozen(Chain(self.joint_names, self.joint_xyz, self.joint_rot, self.axis, mass, com, inertias,
-                             self.ee_xyz, self.ee_rot, self.lower, self.upper, self.velocity))
+        return _frozen(replace(self, mass=mass, com=com, inertia=inertias))
 
 
 def rpy_matrix(rpy) -> np.ndarray:
@@ -214,4 +214,18 @@ def read_chain(urdf_path: Path, joint_names: list[str], end_effector: str) -> Ch
                                   "only serial chains are supported")
         mass[k], com[k], inertia[k] = m, c, i
     return _frozen(Chain(tuple(joint_names), joint_xyz, joint_rot, axis, mass, com, inertia, ee_xyz, ee_rot,
-                         lower, upper, velocity))
+                         lower, upper, velocity, _joint_kinds(axis, joint_rot)))
+
+
+def _joint_kinds(axis, joint_rot) -> np.ndarray:
+    """Flags that let the kernels skip work: coordinate axes (±x, ±y, ±z) and unrotated joint frames."""
+    from .dynamics import AXIS_GENERAL, JOINT_NEGATIVE, JOINT_ROTATED
+
+    kinds = np.zeros(len(axis), dtype=np.int64)
+    for i, (a, rot) in enumerate(zip(axis, joint_rot)):
+        code = AXIS_GENERAL
+        for k in range(3):
+            if abs(abs(a[k]) - 1.0) < 1e-15 and np.all(np.delete(a, k) == 0.0):
+                code = k | (JOINT_NEGATIVE if a[k] < 0 else 0)
+        kinds[i] = code | (0 if np.array_equal(rot, np.eye(3)) else JOINT_ROTATED)
+    return kinds

@@ -36,7 +36,7 @@ def make_workspace(n):
             np.empty((n, n, n)),   # 6 db: db[k] = dB/dq_k
             np.empty((3, n)),      # 7 dv: dN_i/dq_k
             np.empty((n, 3)),      # 8 wk: e_k x e_j
-            np.empty((n, n)),      # 9 Cholesky factor
+            np.empty((n, n)),      # 9 Cholesky factor / Coriolis scratch
             np.empty(n),           # 10 right-hand side
             np.empty(n),           # 11 forward substitution
             np.empty((3, 3)),      # 12 link rotation
@@ -61,10 +61,18 @@ def _axis_rotation(u, angle, out):
     out[2, 2] = c + u[2] * u[2] * v
 
 
+# Joint kinds (Chain.joint_kind): axis code 0/1/2 = ±x/±y/±z of the joint frame (sign in JOINT_NEGATIVE), 3 = any
+# other axis; JOINT_ROTATED = the joint frame is rotated in its parent (URDF origin rpy ≠ 0). URDF axes are almost
+# always coordinate axes and rpy zero: the kinematics then skips two 3×3 products per joint.
+AXIS_GENERAL = 3
+JOINT_NEGATIVE = 4
+JOINT_ROTATED = 8
+
+
 @nb.njit(**_JIT)
-def _frames(q, joint_xyz, joint_rot, axis, com, inertia, ws):
+def _frames(q, kind, joint_xyz, joint_rot, axis, com, inertia, ws):
     """World-frame kinematics of every link (seed 000 eqs. 27-32 for any axes): fills ws e, o, c, iw and leaves
-    the last link's rotation in ws[12]; returns nothing. The last link's origin is o[n-1]."""
+    the last link's rotation in ws[12]. The last link's origin is o[n-1]."""
     e, o, c, iw, r, rj, rq = ws[0], ws[1], ws[2], ws[3], ws[12], ws[13], ws[14]
     n = q.shape[0]
     r[:] = 0.0
@@ -76,15 +84,38 @@ def _frames(q, joint_xyz, joint_rot, axis, com, inertia, ws):
                       py + r[1, 0] * jx + r[1, 1] * jy + r[1, 2] * jz,
                       pz + r[2, 0] * jx + r[2, 1] * jy + r[2, 2] * jz)
         o[i, 0], o[i, 1], o[i, 2] = px, py, pz
-        for a in range(3):
-            for b in range(3):
-                rj[a, b] = r[a, 0] * joint_rot[i, 0, b] + r[a, 1] * joint_rot[i, 1, b] + r[a, 2] * joint_rot[i, 2, b]
-        for a in range(3):
-            e[i, a] = rj[a, 0] * axis[i, 0] + rj[a, 1] * axis[i, 1] + rj[a, 2] * axis[i, 2]
-        _axis_rotation(axis[i], q[i], rq)
-        for a in range(3):
-            for b in range(3):
-                r[a, b] = rj[a, 0] * rq[0, b] + rj[a, 1] * rq[1, b] + rj[a, 2] * rq[2, b]
+        k = kind[i]
+        if k & JOINT_ROTATED:
+            for a in range(3):
+                for b in range(3):
+                    rj[a, b] = (r[a, 0] * joint_rot[i, 0, b] + r[a, 1] * joint_rot[i, 1, b]
+                                + r[a, 2] * joint_rot[i, 2, b])
+        else:
+            for a in range(3):
+                rj[a, 0], rj[a, 1], rj[a, 2] = r[a, 0], r[a, 1], r[a, 2]
+        code = k & 3
+        if code == AXIS_GENERAL:
+            for a in range(3):
+                e[i, a] = rj[a, 0] * axis[i, 0] + rj[a, 1] * axis[i, 1] + rj[a, 2] * axis[i, 2]
+            _axis_rotation(axis[i], q[i], rq)
+            for a in range(3):
+                for b in range(3):
+                    r[a, b] = rj[a, 0] * rq[0, b] + rj[a, 1] * rq[1, b] + rj[a, 2] * rq[2, b]
+        else:
+            # rotation about a coordinate axis: the other two columns turn in their plane, column `code` stays
+            sign = -1.0 if k & JOINT_NEGATIVE else 1.0
+            cq, sq = np.cos(q[i]), sign * np.sin(q[i])
+            for a in range(3):
+                x, y, z = rj[a, 0], rj[a, 1], rj[a, 2]
+                if code == 0:
+                    e[i, a] = sign * x
+                    r[a, 0], r[a, 1], r[a, 2] = x, cq * y + sq * z, cq * z - sq * y
+                elif code == 1:
+                    e[i, a] = sign * y
+                    r[a, 0], r[a, 1], r[a, 2] = cq * x - sq * z, y, cq * z + sq * x
+                else:
+                    e[i, a] = sign * z
+                    r[a, 0], r[a, 1], r[a, 2] = cq * x + sq * y, cq * y - sq * x, z
         for a in range(3):
             c[i, a] = o[i, a] + r[a, 0] * com[i, 0] + r[a, 1] * com[i, 1] + r[a, 2] * com[i, 2]
         # iw = r I rᵀ, through rj as scratch for r I
@@ -92,8 +123,10 @@ def _frames(q, joint_xyz, joint_rot, axis, com, inertia, ws):
             for b in range(3):
                 rj[a, b] = r[a, 0] * inertia[i, 0, b] + r[a, 1] * inertia[i, 1, b] + r[a, 2] * inertia[i, 2, b]
         for a in range(3):
-            for b in range(3):
-                iw[i, a, b] = rj[a, 0] * r[b, 0] + rj[a, 1] * r[b, 1] + rj[a, 2] * r[b, 2]
+            for b in range(a, 3):
+                val = rj[a, 0] * r[b, 0] + rj[a, 1] * r[b, 1] + rj[a, 2] * r[b, 2]
+                iw[i, a, b] = val
+                iw[i, b, a] = val
 
 
 @nb.njit(**_JIT)
@@ -193,15 +226,27 @@ def _mass_matrix_derivative(mass, ws):
 
 @nb.njit(**_JIT)
 def _coriolis(ws, dq, out):
-    """C of seed 000 eqs. (48)-(49) from db[k] = ∂B/∂q_k: c_ij = Σ_k ½(∂b_ij/∂q_k + ∂b_ik/∂q_j − ∂b_jk/∂q_i) q̇_k."""
-    db = ws[6]
+    """C of seed 000 eqs. (48)-(49) from db[k] = ∂B/∂q_k: c_ij = Σ_k ½(∂b_ij/∂q_k + ∂b_ik/∂q_j − ∂b_jk/∂q_i) q̇_k
+    = ½ (Ḃ_ij + u_ji − u_ij) with Ḃ = Σ_k ∂B/∂q_k q̇_k and u_ji = (∂B/∂q_j q̇)_i. ∂B/∂q_0 = 0 (see above)."""
+    db, u = ws[6], ws[9]
     n = dq.shape[0]
     for i in range(n):
         for j in range(n):
+            out[i, j] = 0.0
+    for k in range(1, n):
+        d = dq[k]
+        for i in range(n):
+            for j in range(n):
+                out[i, j] += d * db[k, i, j]
+    for j in range(n):
+        for i in range(n):
             acc = 0.0
             for k in range(n):
-                acc += (db[k, i, j] + db[j, i, k] - db[i, j, k]) * dq[k]
-            out[i, j] = 0.5 * acc
+                acc += db[j, i, k] * dq[k]
+            u[j, i] = acc
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 0.5 * (out[i, j] + u[j, i] - u[i, j])
 
 
 @nb.njit(**_JIT)
@@ -218,9 +263,9 @@ def _gravity_jacobian(mass, gravity, ws, out):
 
 
 @nb.njit(**_JIT)
-def terms(q, dq, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, b, c, g, ws):
+def terms(q, dq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, b, c, g, ws):
     """B (n,n), C (n,n) and G (n,) at one configuration, written into b, c, g (ws from make_workspace)."""
-    _frames(q, joint_xyz, joint_rot, axis, com, inertia, ws)
+    _frames(q, kind, joint_xyz, joint_rot, axis, com, inertia, ws)
     _jacobians(ws)
     _mass_matrix(mass, ws, b)
     _mass_matrix_derivative(mass, ws)
@@ -228,33 +273,34 @@ def terms(q, dq, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, b, c, 
     _gravity(mass, gravity, ws, g)
 
 
-@nb.njit(**_JIT)
-def terms_batch(q, dq, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, b, c, g):
-    """`terms` over a leading batch axis: q, dq (N, n) → b (N,n,n), c (N,n,n), g (N,n)."""
-    ws = make_workspace(q.shape[1])
-    for s in range(q.shape[0]):
-        terms(q[s], dq[s], joint_xyz, joint_rot, axis, mass, com, inertia, gravity, b[s], c[s], g[s], ws)
+WANT_B, WANT_C, WANT_G, WANT_DG = 1, 2, 4, 8
 
 
 @nb.njit(**_JIT)
-def mass_matrix_batch(q, joint_xyz, joint_rot, axis, mass, com, inertia, b):
+def _evaluate_range(start, stop, what, q, dq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
+                    b, c, g, dg):
+    """Samples start..stop-1 of a batch: B into b, C into c, G into g, ∂G/∂q into dg, as `what` asks
+    (WANT_* flags; arrays not asked for are never touched and may be empty)."""
     ws = make_workspace(q.shape[1])
-    for s in range(q.shape[0]):
-        _frames(q[s], joint_xyz, joint_rot, axis, com, inertia, ws)
+    for s in range(start, stop):
+        _frames(q[s], kind, joint_xyz, joint_rot, axis, com, inertia, ws)
         _jacobians(ws)
-        _mass_matrix(mass, ws, b[s])
-
-
-@nb.njit(**_JIT)
-def gravity_batch(q, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, g, dg, want_jacobian):
-    """G (N,n) and, if want_jacobian, ∂G/∂q (N,n,n)."""
-    ws = make_workspace(q.shape[1])
-    for s in range(q.shape[0]):
-        _frames(q[s], joint_xyz, joint_rot, axis, com, inertia, ws)
-        _jacobians(ws)
-        _gravity(mass, gravity, ws, g[s])
-        if want_jacobian:
+        if what & WANT_B:
+            _mass_matrix(mass, ws, b[s])
+        if what & WANT_C:
+            _mass_matrix_derivative(mass, ws)
+            _coriolis(ws, dq[s], c[s])
+        if what & WANT_G:
+            _gravity(mass, gravity, ws, g[s])
+        if what & WANT_DG:
             _gravity_jacobian(mass, gravity, ws, dg[s])
+
+
+@nb.njit(**_JIT)
+def evaluate_batch(what, q, dq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, b, c, g, dg):
+    """B, C, G, ∂G/∂q over a leading batch axis, q and dq (N, n), on one thread."""
+    _evaluate_range(0, q.shape[0], what, q, dq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
+                    b, c, g, dg)
 
 
 @nb.njit(**_JIT)
@@ -290,12 +336,12 @@ def _solve_spd(a, rhs, free, out, ws):
 
 
 @nb.njit(**_JIT)
-def forward_dynamics(q, dq, tau, free, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, ddq, ws, b, c, g):
+def forward_dynamics(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, ddq, ws, b, c, g):
     """q̈ = B⁻¹ (τ − C q̇ − G) (eq. 44 solved for q̈) at one configuration, into ddq. Joints with free[i] = False
     are held (q̈_i = 0: a joint resting on a hard stop); the others follow B_ff q̈_f = (τ − C q̇ − G)_f.
     ws = make_workspace(n); b (n,n), c (n,n), g (n,) are scratch that holds B, C, G afterwards."""
     n = q.shape[0]
-    terms(q, dq, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, b, c, g, ws)
+    terms(q, dq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, b, c, g, ws)
     rhs = ws[10]
     for i in range(n):
         acc = tau[i] - g[i]
@@ -306,24 +352,24 @@ def forward_dynamics(q, dq, tau, free, joint_xyz, joint_rot, axis, mass, com, in
 
 
 @nb.njit(**_JIT)
-def forward_dynamics_batch(q, dq, tau, free, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, ddq):
+def forward_dynamics_batch(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, ddq):
     """`forward_dynamics` over a leading batch axis (q, dq, tau, free, ddq: (N, n))."""
     n = q.shape[1]
     ws = make_workspace(n)
     b, c, g = np.empty((n, n)), np.empty((n, n)), np.empty(n)
     for s in range(q.shape[0]):
-        forward_dynamics(q[s], dq[s], tau[s], free[s], joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
+        forward_dynamics(q[s], dq[s], tau[s], free[s], kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
                          ddq[s], ws, b, c, g)
 
 
 @nb.njit(**_JIT)
-def end_effector_batch(q, joint_xyz, joint_rot, axis, com, inertia, ee_xyz, ee_rot, pos, rot_out):
+def end_effector_batch(q, kind, joint_xyz, joint_rot, axis, com, inertia, ee_xyz, ee_rot, pos, rot_out):
     """End-effector position (N,3) and orientation (N,3,3) in the world frame, by the chain."""
     n = q.shape[1]
     ws = make_workspace(n)
     r, o = ws[12], ws[1]
     for s in range(q.shape[0]):
-        _frames(q[s], joint_xyz, joint_rot, axis, com, inertia, ws)
+        _frames(q[s], kind, joint_xyz, joint_rot, axis, com, inertia, ws)
         for a in range(3):
             pos[s, a] = o[n - 1, a] + r[a, 0] * ee_xyz[0] + r[a, 1] * ee_xyz[1] + r[a, 2] * ee_xyz[2]
             for b in range(3):
@@ -331,9 +377,9 @@ def end_effector_batch(q, joint_xyz, joint_rot, axis, com, inertia, ee_xyz, ee_r
 
 
 @nb.njit(**_JIT)
-def chain_frames(q, joint_xyz, joint_rot, axis, com, inertia, e, o):
+def chain_frames(q, kind, joint_xyz, joint_rot, axis, com, inertia, e, o):
     """World joint axes e (n,3) and origins o (n,3) at one configuration."""
     ws = make_workspace(q.shape[0])
-    _frames(q, joint_xyz, joint_rot, axis, com, inertia, ws)
+    _frames(q, kind, joint_xyz, joint_rot, axis, com, inertia, ws)
     e[:] = ws[0]
     o[:] = ws[1]

@@ -64,7 +64,7 @@ class RobotModel:
 
     def _args(self):
         c = self.chain
-        return c.joint_xyz, c.joint_rot, c.axis, c.mass, c.com, c.inertia
+        return c.joint_kind, c.joint_xyz, c.joint_rot, c.axis, c.mass, c.com, c.inertia
 
     def _congruent(self, m):
         """Aᵀ M A for (N, n, n)."""
@@ -76,50 +76,52 @@ class RobotModel:
         return v if self.chain_map is None else v @ self.chain_map
 
     # ----- dynamics, seed 000 eq. (44) ----------------------------------------------------------------------------
+    def _evaluate(self, what, q, dq=None):
+        """Run the batch kernel for the WANT_* flags `what`: dict of chain-coordinate arrays, and `single`."""
+        qb, single = _as_batch(q, self.n, "q")
+        num, n = len(qb), self.n
+        if dq is None:
+            dqb = qb
+        else:
+            dqb, _ = _as_batch(dq, n, "dq")
+            if len(dqb) != num:
+                raise ValueError(f"q and dq batch sizes differ: {num} vs {len(dqb)}")
+        out = {key: np.empty(shape if what & flag else (0,) + shape[1:])
+               for key, flag, shape in (("b", _dyn.WANT_B, (num, n, n)), ("c", _dyn.WANT_C, (num, n, n)),
+                                        ("g", _dyn.WANT_G, (num, n)), ("dg", _dyn.WANT_DG, (num, n, n)))}
+        _dyn.evaluate_batch(what, self.to_chain(qb), self.to_chain(dqb), *self._args(), self.gravity_vector,
+               out["b"], out["c"], out["g"], out["dg"])
+        return out, single
+
     def dynamics_terms(self, q, dq):
         """(B, C, G) at once: (..., n, n), (..., n, n), (..., n). Cheaper than three separate calls."""
-        qb, single = _as_batch(q, self.n, "q")
-        dqb, _ = _as_batch(dq, self.n, "dq")
-        if len(dqb) != len(qb):
-            raise ValueError(f"q and dq batch sizes differ: {len(qb)} vs {len(dqb)}")
-        num = len(qb)
-        b, c, g = np.empty((num, self.n, self.n)), np.empty((num, self.n, self.n)), np.empty((num, self.n))
-        jx, jr, ax, m, com, inertia = self._args()
-        _dyn.terms_batch(self.to_chain(qb), self.to_chain(dqb), jx, jr, ax, m, com, inertia, self.gravity_vector,
-                         b, c, g)
-        b, c, g = self._congruent(b), self._congruent(c), self._cotransform(g)
+        out, single = self._evaluate(_dyn.WANT_B | _dyn.WANT_C | _dyn.WANT_G, q, dq)
+        b, c, g = self._congruent(out["b"]), self._congruent(out["c"]), self._cotransform(out["g"])
         return (b[0], c[0], g[0]) if single else (b, c, g)
 
     def mass_matrix(self, q):
         """B(q), seed 000 eq. (39)/(45): (..., n, n) kg·m² (symmetric positive definite)."""
-        qb, single = _as_batch(q, self.n, "q")
-        b = np.empty((len(qb), self.n, self.n))
-        _dyn.mass_matrix_batch(self.to_chain(qb), *self._args(), b)
-        b = self._congruent(b)
+        out, single = self._evaluate(_dyn.WANT_B, q)
+        b = self._congruent(out["b"])
         return b[0] if single else b
 
     def coriolis(self, q, dq):
         """C(q, q̇) from the Christoffel symbols, seed 000 eqs. (48)-(49): (..., n, n) N·m·s/rad."""
-        return self.dynamics_terms(q, dq)[1]
+        out, single = self._evaluate(_dyn.WANT_C, q, dq)
+        c = self._congruent(out["c"])
+        return c[0] if single else c
 
     def gravity(self, q):
         """G(q) = (∂V/∂q)ᵀ, seed 000 eq. (47): (..., n) N·m."""
-        return self._gravity(q, False)[0]
+        out, single = self._evaluate(_dyn.WANT_G, q)
+        g = self._cotransform(out["g"])
+        return g[0] if single else g
 
     def gravity_jacobian(self, q):
         """∂G/∂q (..., n, n) N·m/rad (symmetric: G is a gradient; seed 001 property 2)."""
-        return self._gravity(q, True)[1]
-
-    def _gravity(self, q, jacobian):
-        qb, single = _as_batch(q, self.n, "q")
-        g = np.empty((len(qb), self.n))
-        dg = np.empty((len(qb), self.n, self.n)) if jacobian else np.empty((1, self.n, self.n))
-        _dyn.gravity_batch(self.to_chain(qb), *self._args(), self.gravity_vector, g, dg, jacobian)
-        g = self._cotransform(g)
-        dg = self._congruent(dg) if jacobian else None
-        if single:
-            return g[0], (dg[0] if jacobian else None)
-        return g, dg
+        out, single = self._evaluate(_dyn.WANT_DG, q)
+        dg = self._congruent(out["dg"])
+        return dg[0] if single else dg
 
     def inverse_dynamics(self, q, dq, ddq):
         """τ = B q̈ + C q̇ + G (seed 000 eq. 44): (..., n) N·m."""
@@ -163,8 +165,8 @@ class RobotModel:
         qb, single = _as_batch(q, self.n, "q")
         pos, rot = np.empty((len(qb), 3)), np.empty((len(qb), 3, 3))
         c = self.chain
-        _dyn.end_effector_batch(self.to_chain(qb), c.joint_xyz, c.joint_rot, c.axis, c.com, c.inertia, c.ee_xyz,
-                                c.ee_rot, pos, rot)
+        _dyn.end_effector_batch(self.to_chain(qb), c.joint_kind, c.joint_xyz, c.joint_rot, c.axis, c.com, c.inertia,
+                                c.ee_xyz, c.ee_rot, pos, rot)
         return (pos[0], rot[0]) if single else (pos, rot)
 
     def fk(self, q):
@@ -284,10 +286,11 @@ def load_robot(name_or_path="omx_x") -> RobotModel:
             raise ConfigError(f"{where}: planar_2r kinematics needs 2 joints")
         zero = np.zeros((1, n))
         e, o = np.empty((n, 3)), np.empty((n, 3))
-        _dyn.chain_frames(zero[0], chain.joint_xyz, chain.joint_rot, chain.axis, chain.com, chain.inertia, e, o)
+        _dyn.chain_frames(zero[0], chain.joint_kind, chain.joint_xyz, chain.joint_rot, chain.axis, chain.com,
+                          chain.inertia, e, o)
         pos, erot = np.empty((1, 3)), np.empty((1, 3, 3))
-        _dyn.end_effector_batch(zero, chain.joint_xyz, chain.joint_rot, chain.axis, chain.com, chain.inertia,
-                                chain.ee_xyz, chain.ee_rot, pos, erot)
+        _dyn.end_effector_batch(zero, chain.joint_kind, chain.joint_xyz, chain.joint_rot, chain.axis, chain.com,
+                                chain.inertia, chain.ee_xyz, chain.ee_rot, pos, erot)
         kinematics = Planar2RKinematics.from_chain(e, o, pos[0])
     elif kind is not None:
         raise ConfigError(f"{where}: unknown kinematics type {kind!r} (expected dh_rrrr or planar_2r)")
