@@ -19,18 +19,45 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from omx_control.model.dynamics import forward_dynamics as _model_fd
+
 from .servo import ConfigError, ServoBank
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
 
+def _drop_stale_kernel_cache() -> None:
+    """numba's on-disk cache of this module's kernels embeds the model kernel they call, but is only checked
+    against this file's own timestamp: when omx_control/model/dynamics.py changes, drop our cache files."""
+    import os
+    from pathlib import Path
+
+    from omx_control.model import dynamics
+    cache_dir = Path(__file__).with_name("__pycache__")
+    try:
+        st = os.stat(dynamics.__file__)
+        stamp = f"{st.st_mtime_ns} {st.st_size}"
+        marker = cache_dir / "plant.model_stamp"
+        if marker.is_file() and marker.read_text() == stamp:
+            return
+        for path in cache_dir.glob("plant.*.nb[ic]"):
+            path.unlink()
+        cache_dir.mkdir(exist_ok=True)
+        marker.write_text(stamp)
+    except OSError:    # read-only install: numba falls back to its own cache locations
+        pass
+
+
+_drop_stale_kernel_cache()
+
+
 @nb.njit(**_JIT)
-def _accel(fd, q, dq, tau, free, mapped, a_map, a_inv, args, scratch, qc, dqc, tauc, ddqc, ddq):
+def _accel(q, dq, tau, free, mapped, a_map, a_inv, args, scratch, qc, dqc, tauc, ddqc, ddq):
     """q̈ (robot coordinates) into ddq; robots with a chain_map are mapped to the URDF chain and back."""
     n = q.shape[0]
     ws, b, c, g = scratch
     if not mapped:
-        fd(q, dq, tau, free, *args, ddq, ws, b, c, g)
+        _model_fd(q, dq, tau, free, *args, ddq, ws, b, c, g)
         return
     for i in range(n):
         acc_q = 0.0
@@ -41,7 +68,7 @@ def _accel(fd, q, dq, tau, free, mapped, a_map, a_inv, args, scratch, qc, dqc, t
             acc_v += a_map[i, j] * dq[j]
             acc_t += a_inv[j, i] * tau[j]
         qc[i], dqc[i], tauc[i] = acc_q, acc_v, acc_t
-    fd(qc, dqc, tauc, free, *args, ddqc, ws, b, c, g)
+    _model_fd(qc, dqc, tauc, free, *args, ddqc, ws, b, c, g)
     for i in range(n):
         acc = 0.0
         for j in range(n):
@@ -50,22 +77,23 @@ def _accel(fd, q, dq, tau, free, mapped, a_map, a_inv, args, scratch, qc, dqc, t
 
 
 @nb.njit(**_JIT)
-def _stage(fd, q, dq, tau, viscous, damp, v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc,
+def _stage(q, dq, tau, viscous, damp, v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc,
            ddqc, ddq):
     """q̈ for one RK4 stage: held motor torque (and held Coulomb term) minus viscous friction b q̇ minus the
     motor's back-EMF damping d (q̇ − q̇_held)."""
     for i in range(q.shape[0]):
         tmp[i] = tau[i] - viscous[i] * dq[i] - damp[i] * (dq[i] - v0[i])
-    _accel(fd, q, dq, tmp, free, mapped, a_map, a_inv, args, scratch, qc, dqc, tauc, ddqc, ddq)
+    _accel(q, dq, tmp, free, mapped, a_map, a_inv, args, scratch, qc, dqc, tauc, ddqc, ddq)
 
 
 @nb.njit(**_JIT)
-def integrate_period(fd, args, scratch, q, dq, tau, damp, h, nsub, lower, upper, viscous, coulomb, mapped, a_map,
+def integrate_period(args, scratch, q, dq, tau, damp, h, nsub, lower, upper, viscous, coulomb, mapped, a_map,
                      a_inv, hold_at_stops):
     """Advance every arm of the batch by nsub RK4 substeps of h seconds with τ (B, n) held; in place.
     damp (B, n) N·m·s/rad: the motor torque's slope against q̇ within a substep (dc_motor back-EMF; 0 = ideal).
 
-    fd: the model's numba forward-dynamics kernel, args its model arrays (RobotModel.forward_dynamics_kernel),
+    args: the model arrays of RobotModel.forward_dynamics_kernel (its kernel, omx_control.model.dynamics.
+    forward_dynamics, is called as a module global so that numba caches this function across processes),
     scratch = (workspace, b, c, g) its scratch arrays.
     q, dq (B, n) rad, rad/s; lower/upper (n,) rad; viscous (n,) N·m·s/rad, coulomb (n,) N·m (zeros = off).
     """
@@ -87,7 +115,7 @@ def integrate_period(fd, args, scratch, q, dq, tau, damp, h, nsub, lower, upper,
             # joints resting on a stop and pushed outward are held (reduced dynamics of the free ones)
             if hold_at_stops:
                 for _it in range(n + 1):    # at most n joints can become held
-                    _stage(fd, qa, va, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k1v)
+                    _stage(qa, va, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k1v)
                     changed = False
                     for i in range(n):
                         if free[i] and ((qa[i] <= lower[i] and va[i] <= 0.0 and k1v[i] < 0.0)
@@ -98,22 +126,22 @@ def integrate_period(fd, args, scratch, q, dq, tau, damp, h, nsub, lower, upper,
                     if not changed:
                         break
             else:
-                _stage(fd, qa, va, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k1v)
+                _stage(qa, va, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k1v)
             # classical RK4 on (q, q̇); k1 computed above with the final hold set
             for i in range(n):
                 qs[i] = qa[i] + 0.5 * h * va[i]
                 vs[i] = va[i] + 0.5 * h * k1v[i]
-            _stage(fd, qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k2v)
+            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k2v)
             for i in range(n):
                 k2q = va[i] + 0.5 * h * k1v[i]
                 qs[i] = qa[i] + 0.5 * h * k2q
                 vs[i] = va[i] + 0.5 * h * k2v[i]
-            _stage(fd, qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k3v)
+            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k3v)
             for i in range(n):
                 k3q = va[i] + 0.5 * h * k2v[i]
                 qs[i] = qa[i] + h * k3q
                 vs[i] = va[i] + h * k3v[i]
-            _stage(fd, qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k4v)
+            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k4v)
             for i in range(n):
                 k2q = va[i] + 0.5 * h * k1v[i]
                 k3q = va[i] + 0.5 * h * k2v[i]
@@ -181,6 +209,9 @@ class Plant:
         self._coulomb = servos.coulomb_nm.copy() if self.friction else zeros.copy()
         self._fd, self._args, make_workspace = self.robot.forward_dynamics_kernel()
         self._scratch = (make_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty(n))
+        if self._fd is not _model_fd:
+            raise ConfigError(f"robot {self.robot.name!r}: the plant integrates omx_control.model.dynamics "
+                              f"kernels only, got {self._fd!r}")
         cmap = getattr(self.robot, "chain_map", None)
         self._mapped = cmap is not None
         self._a_map = np.eye(n) if cmap is None else np.ascontiguousarray(cmap, dtype=float)
@@ -228,7 +259,7 @@ class Plant:
         if servos.motor_model == "ideal":
             tau = np.ascontiguousarray(servos.motor_torque(self.period_s, self._dq.reshape(self.shape)),
                                        dtype=float).reshape(-1, n)
-            integrate_period(self._fd, self._args, self._scratch, self._q, self._dq, tau, self._no_damping, h,
+            integrate_period(self._args, self._scratch, self._q, self._dq, tau, self._no_damping, h,
                              self.substeps, self._lower, self._upper, self._viscous, self._coulomb, self._mapped,
                              self._a_map, self._a_inv, self._hold)
         else:
@@ -237,7 +268,7 @@ class Plant:
                 tau = np.ascontiguousarray(servos.motor_torque(h, dq_start.reshape(self.shape)),
                                            dtype=float).reshape(-1, n)
                 damp = np.ascontiguousarray(servos.back_emf_damping, dtype=float).reshape(-1, n)
-                integrate_period(self._fd, self._args, self._scratch, self._q, self._dq, tau, damp, h, 1,
+                integrate_period(self._args, self._scratch, self._q, self._dq, tau, damp, h, 1,
                                  self._lower, self._upper, self._viscous, self._coulomb, self._mapped, self._a_map,
                                  self._a_inv, self._hold)
                 servos.follow_velocity(dq_start.reshape(self.shape), self._dq.reshape(self.shape))
