@@ -46,6 +46,9 @@ setup(
     entry_points={
         "console_scripts": [
             "omx_study = omx_control.cli.study:main",
+            "omx_driver = omx_sim_driver.node:main",
+            "omx_controller = omx_control.nodes.controller:main",
+            "omx_goal = omx_control.nodes.goal:main",
         ],
     },
 )
