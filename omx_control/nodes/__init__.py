@@ -1,0 +1,77 @@
+"""ROS nodes of omx_control (top floor). Shared plumbing: `omx_control.nodes.runtime`.
+
+Importing this package installs the *start-up* SIGINT/SIGTERM handlers (cheap, no rclpy), so a
+Ctrl-C while a node module is still importing rclpy/numpy ends the process quietly:
+the handler raises `StartupInterrupt` (a KeyboardInterrupt subclass, so pytest and scripts stop as
+usual), and if nothing catches it a sys.excepthook wrapper exits with status 0, no traceback.
+`runtime.run_node` switches the handlers to "set a flag" while the node spins.
+Node modules outside this package (omx_sim_driver.node) should import
+`omx_control.nodes.runtime` before rclpy to get the same cover.
+"""
+from __future__ import annotations
+
+# Only builtin-cheap modules before the handlers are installed (every ms counts at start-up);
+# typing is avoided on purpose (it costs 2-6 ms to import).
+import os
+import signal
+import sys
+
+__all__ = ["StartupInterrupt", "install_startup_handlers"]
+
+
+class StartupInterrupt(KeyboardInterrupt):
+    """SIGINT/SIGTERM received outside the spin loop (imports, rclpy.init, the node factory)."""
+
+
+_STARTING, _SPINNING, _STOPPING = "starting", "spinning", "stopping"
+
+
+class _RunState:
+    """Process-wide run state (one `run_node` at a time per process)."""
+
+    def __init__(self) -> None:
+        self.phase = _STARTING
+        self.stop_requested = False
+        self.exit_code = 0
+        self.signal_name = None  # str once a signal arrived
+
+
+_state = _RunState()
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    _state.signal_name = signal.Signals(signum).name
+    if _state.phase == _STARTING:
+        _state.stop_requested = True
+        raise StartupInterrupt(_state.signal_name)
+    _state.stop_requested = True
+
+
+def _quiet_excepthook(previous):  # noqa: ANN001, ANN202
+    def hook(exc_type, exc, tb):  # noqa: ANN001
+        if exc_type is not None and issubclass(exc_type, StartupInterrupt):
+            try:
+                sys.stderr.flush()
+                sys.stdout.flush()
+            finally:
+                os._exit(0)
+        previous(exc_type, exc, tb)
+    return hook
+
+
+def install_startup_handlers() -> None:
+    """Install the start-up SIGINT/SIGTERM handlers (idempotent; main thread only, else no-op)."""
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(sig) is not _on_signal:
+                signal.signal(sig, _on_signal)
+    except ValueError:      # not the main thread: leave the handlers alone
+        return
+    if not getattr(sys.excepthook, "_omx_quiet", False):
+        hook = _quiet_excepthook(sys.excepthook)
+        hook._omx_quiet = True  # type: ignore[attr-defined]
+        sys.excepthook = hook
+
+
+install_startup_handlers()
+

@@ -1,0 +1,456 @@
+"""Shared ROS plumbing for every node and CLI node of the package (top floor: rclpy lives here).
+
+What a node module uses:
+
+    from omx_control.nodes import runtime          # first import: covers Ctrl-C during start-up
+    from omx_control.nodes.runtime import run_node, declare, joint_state, SENSOR_QOS
+
+    class Driver(Node):
+        NODE_NAME = "omx_driver"                    # used in the one-line error if __init__ fails
+        def __init__(self):
+            super().__init__(self.NODE_NAME)
+            self.rate = declare(self, "rate", 1000.0, "state publication rate, Hz",
+                                float_range=(1.0, 20000.0))
+        def on_spin(self):                          # optional: called after every spin_once
+            ...
+
+    def main(args=None):
+        sys.exit(run_node(Driver, args))
+
+Contents:
+- `run_node`: init without rclpy's signal handlers, own SIGINT/SIGTERM flag, factory(), spin with
+  ``spin_once(timeout_sec=spin_timeout)`` until the flag / `request_exit`, clean shutdown, exit code.
+  ConfigError or a bad ``--ros-args`` parameter value → one stderr line
+  ``<name>: error: <reason>``, exit 2. Ctrl-C at any point (import, init, factory, spin) → no traceback.
+- `request_exit(code)`: a node (e.g. the goal CLI) ends its own run with an exit status.
+- `declare`: one call per parameter, with a ParameterDescriptor (description, ranges, read-only).
+- `stamp_to_ns`, `ns_to_stamp`, `joint_state`: message helpers (ns = int nanoseconds).
+- `ThrottledWarnings`: hot-path-free warnings (record a reason, a 1 Hz steady timer logs it).
+- `SENSOR_QOS`, `COMMAND_QOS`, `LATCHED_QOS`.
+
+Signals: importing the `omx_control.nodes` package (so this module too) installs start-up handlers for
+SIGINT/SIGTERM that raise `StartupInterrupt` (a KeyboardInterrupt, so pytest and plain scripts still
+stop as usual); an uncaught StartupInterrupt ends the process with status 0 and no traceback.
+While `run_node` spins, the handlers only set a flag (checked between spin_once calls, so a stop
+takes at most ``spin_timeout`` + the running callback).
+"""
+from __future__ import annotations
+
+import array
+import os
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, Optional, Union
+
+from omx_control.errors import ConfigError
+
+from omx_control.nodes import (  # noqa: E402  (start-up handlers are installed by the package)
+    StartupInterrupt, _STARTING, _SPINNING, _STOPPING, _state, install_startup_handlers)
+
+# --------------------------------------------------------------------------- rclpy imports
+import rclpy  # noqa: E402
+from builtin_interfaces.msg import Time  # noqa: E402
+from rcl_interfaces.msg import (  # noqa: E402
+    FloatingPointRange, IntegerRange, ParameterDescriptor)
+from rclpy.clock import Clock, ClockType  # noqa: E402
+from rclpy.exceptions import ParameterException  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import (  # noqa: E402
+    DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+try:  # the RCLError type of the C extension (bad --ros-args syntax, ...)
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
+    _RCLError: type = _rclpy_impl.RCLError
+except (ImportError, AttributeError):  # pragma: no cover
+    _RCLError = RuntimeError
+
+__all__ = [
+    "COMMAND_QOS", "LATCHED_QOS", "SENSOR_QOS", "StartupInterrupt", "ThrottledWarnings",
+    "declare", "install_startup_handlers", "joint_state", "ns_to_stamp", "request_exit",
+    "run_node", "stamp_to_ns", "stop_requested",
+]
+
+# --------------------------------------------------------------------------- QoS
+#: joint_states and other samples: reliable, keep-last 100. Depth 100 = 100 ms at 1 kHz (25 ms at
+#: 4 kHz): a Python stall (GC, first log call ~17 ms) on either side must not drop samples, and
+#: reliable delivery keeps the lockstep driver from waiting on a command that was silently lost.
+SENSOR_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: goal_current / goal_effort / reference: same reasoning as SENSOR_QOS (one command per sample).
+COMMAND_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: goal / goal_pose / trajectory: the last goal is kept (transient local) so a controller started
+#: after `omx_goal` still receives it. Both publisher and subscriber must use it to get latching.
+LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+# --------------------------------------------------------------------------- run_node
+def request_exit(code: int = 0) -> None:
+    """Ask the running `run_node` loop to stop after the current callback; it returns ``code``.
+
+    Safe from any callback or thread. A later request overrides the code; a signal does not.
+    """
+    _state.exit_code = int(code)
+    _state.stop_requested = True
+
+
+def stop_requested() -> bool:
+    """True once SIGINT/SIGTERM or `request_exit` asked the loop to stop (for long callbacks)."""
+    return _state.stop_requested
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def _reason(exc: BaseException, initialised: bool) -> str:
+    """One-line reason; rcl's init errors lose their C source locations."""
+    text = _one_line(exc)
+    if not initialised and isinstance(exc, _RCLError):
+        text = text.replace("failed to initialize rcl: ", "")
+        text = "bad --ros-args: " + text.split(", at /")[0]
+    return text
+
+
+def _init_quietly(args: Optional[Sequence[str]]) -> None:
+    """rclpy.init without signal handlers; rcl's own stderr log lines are kept only on success.
+
+    (rcl logs "[ERROR] ... Failed to parse global arguments" itself before raising; the runner's
+    contract is one error line, so fd 2 is captured for the ~1 ms of rcl_init and replayed if OK.)
+    """
+    import tempfile
+    argv = None if args is None else list(args)
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except OSError:                      # no usable fd 2: just init
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        return
+    with tempfile.TemporaryFile() as capture:
+        os.dup2(capture.fileno(), 2)
+        ok = False
+        try:
+            rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+            ok = True
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if ok:
+                capture.seek(0)
+                text = capture.read()
+                if text:
+                    os.write(2, text)
+
+
+def _program_name(factory: Callable, name: Optional[str]) -> str:
+    if name:
+        return name
+    node_name = getattr(factory, "NODE_NAME", None)
+    if isinstance(node_name, str) and node_name:
+        return node_name
+    return Path(sys.argv[0]).stem if sys.argv and sys.argv[0] else "node"
+
+
+def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, *,
+             executor: str = "events", name: Optional[str] = None, spin_timeout: float = 0.05,
+             spin_hook: Optional[Callable[[], None]] = None) -> int:
+    """Run one node until SIGINT/SIGTERM or `request_exit`; return the process exit status.
+
+    Args:
+        factory: zero-argument callable building the node (usually the Node subclass itself); it
+            runs after ``rclpy.init`` on the default context. Raise `ConfigError` for bad parameters.
+        args: command line for ``rclpy.init`` (None → sys.argv), e.g. ``--ros-args -p rate:=4000``.
+        executor: ``"events"`` (rclpy.experimental.EventsExecutor, for 1–4 kHz) or ``"single"``
+            (SingleThreadedExecutor).
+        name: program name of the error line; default ``factory.NODE_NAME``, else argv[0]'s stem.
+        spin_timeout: s, the ``spin_once`` timeout = worst-case latency of a stop request.
+        spin_hook: called after every ``spin_once`` (default: the node's ``on_spin`` method if it
+            has one) — for work between callbacks, e.g. a lockstep driver integrating a period.
+    Returns:
+        0 after a clean stop (signal, or ``request_exit()``), the code given to `request_exit`,
+        2 on ConfigError / invalid parameter / bad ``--ros-args`` (one line on stderr, no traceback).
+    Exceptions raised by node callbacks are bugs: the node is cleaned up and they propagate.
+    """
+    if executor not in ("events", "single"):
+        raise ValueError(f"executor {executor!r}: expected 'events' or 'single'")
+    program = _program_name(factory, name)
+    _state.phase, _state.stop_requested, _state.exit_code = _STARTING, False, 0
+    install_startup_handlers()
+    node: Optional[Node] = None
+    exe = None
+    initialised = False
+    try:
+        try:
+            _init_quietly(args)
+            initialised = True
+            node = factory()
+            if executor == "events":
+                from rclpy.experimental import EventsExecutor
+                exe = EventsExecutor()
+            else:
+                exe = SingleThreadedExecutor()
+            exe.add_node(node)
+            hook = spin_hook if spin_hook is not None else getattr(node, "on_spin", None)
+            _state.phase = _SPINNING
+        except StartupInterrupt:
+            _state.phase = _STOPPING
+            return 0
+        except (ConfigError, ParameterException, _RCLError) as exc:
+            _state.phase = _STOPPING
+            print(f"{program}: error: {_reason(exc, initialised)}", file=sys.stderr, flush=True)
+            return 2
+        while not _state.stop_requested:
+            exe.spin_once(timeout_sec=spin_timeout)
+            if hook is not None:
+                hook()
+        return _state.exit_code
+    finally:
+        _state.phase = _STOPPING
+        _cleanup(node, exe, initialised)
+        _state.phase = _STARTING
+
+
+def _cleanup(node: Optional[Node], exe: Any, initialised: bool) -> None:
+    """Destroy node, executor and context; never raises StartupInterrupt (phase is stopping)."""
+    if exe is not None:
+        try:
+            if node is not None:
+                exe.remove_node(node)
+        except Exception:  # noqa: BLE001 - best effort during shutdown
+            pass
+        exe.shutdown()
+    if node is not None:
+        node.destroy_node()
+    if initialised:
+        rclpy.try_shutdown()
+
+
+# --------------------------------------------------------------------------- parameters
+ParamValue = Union[bool, int, float, str, Sequence[bool], Sequence[int], Sequence[float], Sequence[str]]
+
+_ARRAY_TYPES = {bool: Parameter.Type.BOOL_ARRAY, int: Parameter.Type.INTEGER_ARRAY,
+                float: Parameter.Type.DOUBLE_ARRAY, str: Parameter.Type.STRING_ARRAY}
+
+
+def _normalise_default(default: Any, array_type: Optional[type]) -> tuple[Any, Parameter.Type]:
+    """(value for rclpy, its Parameter.Type); numpy arrays / tuples become lists."""
+    if hasattr(default, "tolist"):          # numpy array or scalar
+        default = default.tolist()
+    if isinstance(default, (list, tuple)):
+        items = list(default)
+        if array_type is None:
+            if not items:
+                raise TypeError("empty array default: pass array_type=float|int|str|bool")
+            kinds = {type(v) for v in items}
+            if kinds <= {int, float} and float in kinds:
+                array_type = float
+            elif len(kinds) == 1:
+                array_type = kinds.pop()
+            else:
+                raise TypeError(f"array default {default!r} mixes types {kinds}")
+        if array_type not in _ARRAY_TYPES:
+            raise TypeError(f"array_type {array_type!r}: expected float, int, str or bool")
+        return [array_type(v) for v in items], _ARRAY_TYPES[array_type]
+    if isinstance(default, bool):
+        return default, Parameter.Type.BOOL
+    if isinstance(default, int):
+        return default, Parameter.Type.INTEGER
+    if isinstance(default, float):
+        return default, Parameter.Type.DOUBLE
+    if isinstance(default, str):
+        return default, Parameter.Type.STRING
+    raise TypeError(f"parameter default {default!r}: unsupported type {type(default).__name__}")
+
+
+def _coerce(param: Parameter, want: Parameter.Type) -> Parameter:
+    """An integer (array) given for a double (array) parameter, as doubles (`-p rate:=1000`)."""
+    have = param.type_
+    if want == Parameter.Type.DOUBLE and have == Parameter.Type.INTEGER:
+        return Parameter(param.name, want, float(param.value))
+    if want == Parameter.Type.DOUBLE_ARRAY and have == Parameter.Type.INTEGER_ARRAY:
+        return Parameter(param.name, want, [float(v) for v in param.value])
+    return param
+
+
+def _install_coercion(node: Node) -> None:
+    """Once per node: a pre-set callback that turns ints into doubles for double parameters."""
+    if getattr(node, "_omx_coercion", False):
+        return
+
+    def pre_set(parameters: list) -> list:
+        out = []
+        for p in parameters:
+            if node.has_parameter(p.name):
+                want = Parameter.Type(node.describe_parameter(p.name).type)
+                if want in (Parameter.Type.DOUBLE, Parameter.Type.DOUBLE_ARRAY):
+                    p = _coerce(p, want)
+            out.append(p)
+        return out
+
+    node.add_pre_set_parameters_callback(pre_set)
+    node._omx_coercion = True  # type: ignore[attr-defined]
+
+
+def declare(node: Node, name: str, default: ParamValue, description: str, *,
+            float_range: Optional[tuple[float, float]] = None,
+            int_range: Optional[tuple[int, int]] = None, read_only: bool = False,
+            dynamic_typing: bool = False, array_type: Optional[type] = None,
+            additional_constraints: str = "") -> Any:
+    """Declare one parameter with a ParameterDescriptor and return its value (override or default).
+
+    Args:
+        node: the node.
+        name: parameter name.
+        default: bool, int, float, str, or a list/tuple/numpy array of one of them. An empty
+            array needs ``array_type`` (e.g. ``declare(node, "initial_positions", [], "...",
+            array_type=float)`` → a DOUBLE_ARRAY parameter whose value is ``[]`` unless set).
+        description: what it is, with its unit (shown by ``ros2 param describe``).
+        float_range / int_range: inclusive (low, high) bounds; for arrays they apply to every
+            element (checked here, rclpy only checks scalars).
+        read_only: cannot change after start-up.
+        dynamic_typing: allow any type (then no int→double coercion).
+        array_type: element type for array defaults (needed when the default is empty).
+    Integers given for a double (array) parameter (``-p rate:=1000``, ``-p kp:=[27, 28]``) are
+    accepted as doubles, at start-up and in later set_parameters calls.
+    Raises:
+        ConfigError: the given value is of the wrong type or out of range (message names both).
+    """
+    value, ptype = _normalise_default(default, array_type)
+    descriptor = ParameterDescriptor(name=name, description=description, read_only=read_only,
+                                     dynamic_typing=dynamic_typing,
+                                     additional_constraints=additional_constraints)
+    if not dynamic_typing:
+        descriptor.type = ptype.value
+    if float_range is not None:
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float(float_range[0]), to_value=float(float_range[1]), step=0.0)]
+    if int_range is not None:
+        descriptor.integer_range = [IntegerRange(
+            from_value=int(int_range[0]), to_value=int(int_range[1]), step=0)]
+    is_array = ptype in _ARRAY_TYPES.values()
+    if not dynamic_typing and ptype in (Parameter.Type.DOUBLE, Parameter.Type.DOUBLE_ARRAY):
+        overrides = getattr(node, "_parameter_overrides", None)
+        if isinstance(overrides, dict) and name in overrides:
+            overrides[name] = _coerce(overrides[name], ptype)
+        _install_coercion(node)
+    try:
+        if is_array and not value:
+            # rclpy cannot infer a type from []: declare typed-but-unset, then set [] if no override
+            param = node.declare_parameter(name, ptype, descriptor)
+            if param.type_ == Parameter.Type.NOT_SET:
+                node.set_parameters([Parameter(name, ptype, [])])
+                param = node.get_parameter(name)
+        else:
+            param = node.declare_parameter(name, value, descriptor)
+    except ParameterException as exc:
+        raise ConfigError(f"parameter '{name}': {_one_line(exc)}") from None
+    result = param.value
+    if is_array and (float_range or int_range):
+        low, high = float_range or int_range  # type: ignore[misc]
+        for i, v in enumerate(result):
+            if not low <= v <= high:
+                raise ConfigError(f"parameter '{name}'[{i}] = {v}: expected a value in [{low}, {high}]")
+    return list(result) if is_array else result
+
+
+# --------------------------------------------------------------------------- stamps and messages
+def stamp_to_ns(stamp: Time) -> int:
+    """builtin_interfaces/Time (e.g. ``msg.header.stamp``) → int nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """int nanoseconds → builtin_interfaces/Time (negative times keep 0 <= nanosec < 1e9)."""
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    stamp = Time()
+    stamp.sec = sec
+    stamp.nanosec = nanosec
+    return stamp
+
+
+def _doubles(values: Any) -> array.array:
+    """A float64 array.array (what JointState stores) from an ndarray, array.array or sequence."""
+    if isinstance(values, array.array):
+        return values if values.typecode == "d" else array.array("d", values)
+    if hasattr(values, "tobytes") and getattr(values, "dtype", None) is not None:
+        import numpy as np  # already loaded wherever ndarrays are passed
+        return array.array("d", np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return array.array("d", values)
+
+
+def joint_state(names: Sequence[str], stamp: Union[Time, int], position: Any = (),
+                velocity: Any = (), effort: Any = (), frame_id: str = "") -> JointState:
+    """A sensor_msgs/JointState (rad, rad/s, N·m — or A on goal_current).
+
+    Args:
+        names: joint names (list is stored as is; keep one list per node and reuse it).
+        stamp: builtin_interfaces/Time or int ns.
+        position, velocity, effort: (n,) ndarray / array.array / sequence, or empty.
+    Cost: ~10 µs for 4 joints (fields assigned as float64 arrays, no per-element appends).
+    """
+    msg = JointState()
+    msg.header.stamp = stamp if isinstance(stamp, Time) else ns_to_stamp(stamp)
+    if frame_id:
+        msg.header.frame_id = frame_id
+    msg.name = names if isinstance(names, list) else list(names)
+    if len(position):
+        msg.position = _doubles(position)
+    if len(velocity):
+        msg.velocity = _doubles(velocity)
+    if len(effort):
+        msg.effort = _doubles(effort)
+    return msg
+
+
+# --------------------------------------------------------------------------- throttled warnings
+class ThrottledWarnings:
+    """Warnings that cost a dict update in the hot path and are logged by a slow timer.
+
+    Hot path (a 1–4 kHz callback): ``warnings.note("bad goal_current", str(err))`` — records the
+    reason, a count and the latest detail, nothing else. A steady-clock timer (``period`` s, wall
+    time, so it also runs under ``use_sim_time``) logs each reason noted since the last flush once:
+    ``"<reason>: <detail> (N times in the last P s)"``. So every reason is logged at most once per
+    ``period`` seconds, never from inside the tick. ``totals`` keeps per-reason counts since start
+    (for diagnostics).
+
+    Args:
+        node: node whose logger and timer are used.
+        period: s between flushes (default 1.0).
+        level: "warn", "error" or "info".
+    """
+
+    def __init__(self, node: Node, period: float = 1.0, *, level: str = "warn") -> None:
+        self.period = float(period)
+        self.totals: dict[str, int] = {}
+        self._counts: dict[str, int] = {}
+        self._details: dict[str, str] = {}
+        logger = node.get_logger()
+        self._log = {"warn": logger.warning, "error": logger.error, "info": logger.info}[level]
+        self._timer = node.create_timer(self.period, self.flush,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def note(self, reason: str, detail: str = "") -> None:
+        """Record one occurrence of ``reason`` (hot path: two dict writes, no logging)."""
+        self._counts[reason] = self._counts.get(reason, 0) + 1
+        if detail:
+            self._details[reason] = detail
+
+    def flush(self) -> None:
+        """Log every reason noted since the last flush (called by the timer; callable directly)."""
+        if not self._counts:
+            return
+        counts, self._counts = self._counts, {}
+        details, self._details = self._details, {}
+        for reason, count in counts.items():
+            self.totals[reason] = self.totals.get(reason, 0) + count
+            detail = details.get(reason)
+            text = f"{reason}: {detail}" if detail else reason
+            self._log(f"{text} ({count} time{'s' if count != 1 else ''} in the last {self.period:g} s)")

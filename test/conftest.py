@@ -1,0 +1,249 @@
+"""Shared pytest fixtures: an isolated ROS graph per test session, processes, and a probe node.
+
+- Session isolation (at import, before any rclpy.init): ``ROS_DOMAIN_ID`` = random in [1, 101]
+  seeded from pid and time, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``ROS_LOCALHOST_ONLY``
+  removed. Child processes inherit it (and the PyPI wheels' bootstrap variables, so they skip the
+  ~1 s re-exec).
+- ``launch(executable, *args, env=None) -> Proc``: start a console script from the venv's bin/
+  (or any path / ``sys.executable``), stdout/stderr to files under tmp_path, own session; every
+  process still running at teardown gets SIGINT, then SIGKILL to its process group.
+- ``probe``: an in-process rclpy node in its own Context, spun by a background thread:
+  ``publisher``, ``collect``, ``wait_until``, ``wait_for_subscribers``, ``wait_for_publishers``.
+"""
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any, Optional
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+
+
+def _isolate_ros_graph() -> int:
+    """Pick this session's ROS domain (idempotent: keeps one already chosen by this process)."""
+    if os.environ.get("_OMX_TEST_DOMAIN_PID") != str(os.getpid()):
+        rng = random.Random(os.getpid() * 1_000_003 + time.time_ns())
+        os.environ["ROS_DOMAIN_ID"] = str(rng.randint(1, 101))
+        os.environ["_OMX_TEST_DOMAIN_PID"] = str(os.getpid())
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.pop("ROS_LOCALHOST_ONLY", None)
+    return int(os.environ["ROS_DOMAIN_ID"])
+
+
+_isolate_ros_graph()   # at import: before any test module can call rclpy.init
+
+
+@pytest.fixture(scope="session", autouse=True)
+def ros_domain() -> int:
+    """This session's ROS_DOMAIN_ID (set at conftest import; re-asserted here)."""
+    return _isolate_ros_graph()
+
+
+# --------------------------------------------------------------------------- processes
+class Proc:
+    """A started process: ``.pid``, ``.returncode``, ``.stdout`` / ``.stderr`` (text so far),
+    ``.wait(timeout) -> returncode``, ``.stop(timeout=10) -> returncode`` (SIGINT, wait, SIGKILL),
+    ``.send_signal(sig)``, ``.running``; ``.started`` = time.monotonic() at Popen."""
+
+    def __init__(self, argv: list[str], workdir: Path, env: dict[str, str], tag: str) -> None:
+        self.argv = argv
+        self._out_path = workdir / f"{tag}.stdout"
+        self._err_path = workdir / f"{tag}.stderr"
+        self._out = open(self._out_path, "wb")
+        self._err = open(self._err_path, "wb")
+        self.started = time.monotonic()
+        self.popen = subprocess.Popen(argv, stdout=self._out, stderr=self._err, stdin=subprocess.DEVNULL,
+                                      env=env, cwd=str(REPO), start_new_session=True)
+        self.pid = self.popen.pid
+
+    @property
+    def returncode(self) -> Optional[int]:
+        return self.popen.poll()
+
+    @property
+    def running(self) -> bool:
+        return self.popen.poll() is None
+
+    @property
+    def stdout(self) -> str:
+        return self._out_path.read_text(errors="replace")
+
+    @property
+    def stderr(self) -> str:
+        return self._err_path.read_text(errors="replace")
+
+    def send_signal(self, sig: int = signal.SIGINT) -> None:
+        if self.running:
+            self.popen.send_signal(sig)
+
+    def wait(self, timeout: Optional[float] = None) -> Optional[int]:
+        """Return code, or None if still running after ``timeout`` s."""
+        try:
+            return self.popen.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def wait_for_output(self, text: str, timeout: float = 10.0, *, stream: str = "stdout") -> bool:
+        """True once ``text`` appears in stdout (or stderr); False on timeout or process exit."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in (self.stdout if stream == "stdout" else self.stderr):
+                return True
+            if not self.running:
+                return text in (self.stdout if stream == "stdout" else self.stderr)
+            time.sleep(0.01)
+        return False
+
+    def stop(self, timeout: float = 10.0, sig: int = signal.SIGINT) -> int:
+        """SIGINT (or ``sig``), wait ``timeout`` s, then SIGKILL the whole process group."""
+        if self.running:
+            self.popen.send_signal(sig)
+            if self.wait(timeout) is None:
+                self.kill()
+        self.popen.wait()
+        self._kill_group()
+        self._out.close()
+        self._err.close()
+        return self.popen.returncode
+
+    def kill(self) -> None:
+        self._kill_group()
+        self.popen.wait()
+
+    def _kill_group(self) -> None:
+        try:
+            os.killpg(self.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+
+@pytest.fixture
+def launch(tmp_path: Path) -> Iterator[Callable[..., Proc]]:
+    """``launch("omx_driver", "--ros-args", "-p", "mode:=lockstep")`` → Proc.
+
+    The first argument is a console script on the venv's bin/ (e.g. "omx_driver"), an absolute
+    path, or ``sys.executable`` (then the rest is a script and its args, relative to the repo).
+    ``env=`` adds/overrides environment variables. The repo is put on PYTHONPATH, output is
+    unbuffered. Every process is stopped at teardown.
+    """
+    procs: list[Proc] = []
+
+    def start(executable: str, *args: str, env: Optional[dict[str, str]] = None) -> Proc:
+        exe = str(executable)
+        if os.sep not in exe and (BIN / exe).exists():
+            exe = str(BIN / exe)
+        full_env = dict(os.environ)
+        full_env["PYTHONUNBUFFERED"] = "1"
+        full_env["PYTHONPATH"] = os.pathsep.join(
+            [str(REPO)] + [p for p in full_env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        full_env.update(env or {})
+        tag = f"{len(procs):02d}_{Path(args[0] if exe == sys.executable and args else exe).stem}"
+        proc = Proc([exe, *map(str, args)], tmp_path, full_env, tag)
+        procs.append(proc)
+        return proc
+
+    yield start
+    for proc in procs:
+        proc.stop(timeout=10)
+
+
+# --------------------------------------------------------------------------- probe node
+class Probe:
+    """An rclpy node in its own Context, spun by a background thread (SingleThreadedExecutor).
+
+    Everything it receives is appended to plain lists by the executor thread; the test thread
+    reads them and waits with `wait_until`.
+    """
+
+    def __init__(self, name: str = "probe") -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        self.context = Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(f"{name}_{os.getpid()}_{id(self) % 100000}", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name=f"{name}-spin", daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.02)
+
+    @staticmethod
+    def qos(depth: int = 100, *, latched: bool = False) -> Any:
+        """Reliable keep-last QoS (transient local when ``latched``)."""
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                          else DurabilityPolicy.VOLATILE)
+
+    def publisher(self, topic: str, msg_type: type, qos_depth: int = 100, *, latched: bool = False) -> Any:
+        return self.node.create_publisher(msg_type, topic, self.qos(qos_depth, latched=latched))
+
+    def collect(self, topic: str, msg_type: type, depth: int = 1000, *, latched: bool = False,
+                callback: Optional[Callable[[Any], None]] = None) -> list:
+        """Subscribe; return the list the messages are appended to (optionally also ``callback``)."""
+        received: list = []
+
+        def on_msg(msg: Any) -> None:
+            received.append(msg)
+            if callback is not None:
+                callback(msg)
+
+        self.node.create_subscription(msg_type, topic, on_msg, self.qos(depth, latched=latched))
+        return received
+
+    def subscribe(self, topic: str, msg_type: type, callback: Callable[[Any], None], depth: int = 1000) -> Any:
+        """Subscribe with a callback run on the probe's executor thread."""
+        return self.node.create_subscription(msg_type, topic, callback, self.qos(depth))
+
+    @staticmethod
+    def wait_until(predicate: Callable[[], bool], timeout: float = 10.0, interval: float = 0.002) -> bool:
+        """Poll ``predicate`` until True (→ True) or ``timeout`` s (→ False)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            if predicate():
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(interval)
+
+    def wait_for_subscribers(self, publisher: Any, count: int = 1, timeout: float = 10.0) -> bool:
+        """True once ``publisher`` is matched by >= ``count`` subscriptions."""
+        return self.wait_until(lambda: publisher.get_subscription_count() >= count, timeout)
+
+    def wait_for_publishers(self, topic: str, count: int = 1, timeout: float = 10.0) -> bool:
+        """True once >= ``count`` publishers exist on ``topic`` (graph discovery)."""
+        return self.wait_until(lambda: self.node.count_publishers(topic) >= count, timeout)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+@pytest.fixture
+def probe() -> Iterator[Probe]:
+    """An in-process probe node (own Context, background spin thread), closed at teardown."""
+    p = Probe()
+    try:
+        yield p
+    finally:
+        p.close()

@@ -1,0 +1,162 @@
+"""omx_control.nodes.runtime: run_node's exit contract, parameter helpers, stamps, throttled warnings.
+
+Process tests start test/helpers/sample_node.py (an echo node built on the runtime) in the
+session's isolated ROS domain (conftest) and talk to it with the in-process probe.
+"""
+from __future__ import annotations
+
+import signal
+import statistics
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from omx_control.nodes import runtime
+from sensor_msgs.msg import JointState
+
+SAMPLE = "test/helpers/sample_node.py"
+
+
+def start_sample(launch, *params: str):
+    args = [sys.executable, SAMPLE]
+    if params:
+        args += ["--ros-args", *[a for p in params for a in ("-p", p)]]
+    return launch(*args)
+
+
+def assert_clean(stderr: str) -> None:
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+
+
+# --------------------------------------------------------------------------- exit contract
+def test_sigint_while_spinning_exits_0_without_output_on_stderr(launch):
+    proc = start_sample(launch)
+    assert proc.wait_for_output("sample_node: ready", timeout=20), proc.stderr
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(10) == 0
+    assert proc.stderr.strip() == ""
+
+
+def test_sigterm_while_spinning_exits_0_without_output_on_stderr(launch):
+    proc = start_sample(launch)
+    assert proc.wait_for_output("sample_node: ready", timeout=20), proc.stderr
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(10) == 0
+    assert proc.stderr.strip() == ""
+
+
+def test_sigint_during_node_init_exits_0_without_traceback(launch):
+    proc = start_sample(launch, "init_delay:=5.0")
+    # the node is sleeping in __init__ for 5 s: interrupt well inside that window
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(10) == 0
+    assert_clean(proc.stderr)
+    assert "ready" not in proc.stdout
+
+
+@pytest.mark.parametrize("delay_s", [0.12, 0.2, 0.35])
+def test_sigint_during_imports_and_rclpy_init_exits_0_without_traceback(launch, delay_s):
+    # Python's own start-up (~50 ms here) is before any package code can run and is not covered;
+    # from `import omx_control.nodes` on (rclpy/numpy imports, rclpy.init, factory) it is.
+    proc = start_sample(launch)
+    time.sleep(delay_s)
+    proc.send_signal(signal.SIGINT)
+    code = proc.wait(10)
+    assert_clean(proc.stderr)
+    assert code == 0, (code, proc.stderr)
+
+
+def test_bad_parameter_value_exits_2_with_exactly_one_stderr_line(launch):
+    proc = start_sample(launch, "gain:=30.0")          # range is [0, 10]
+    assert proc.wait(20) == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("sample_node: error: ") and "gain" in lines[0]
+
+
+def test_wrong_parameter_type_exits_2_with_exactly_one_stderr_line(launch):
+    proc = start_sample(launch, "gain:=abc")
+    assert proc.wait(20) == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sample_node: error: ") and "gain" in lines[0], proc.stderr
+
+
+def test_malformed_ros_args_exit_2_with_exactly_one_stderr_line(launch):
+    proc = launch(sys.executable, SAMPLE, "--ros-args", "-p", "gain")
+    assert proc.wait(20) == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sample_node: error: bad --ros-args"), proc.stderr
+
+
+def test_config_error_from_node_init_exits_2_with_its_message(launch):
+    proc = start_sample(launch, "fail_config:=true")
+    assert proc.wait(20) == 2
+    assert proc.stderr.strip().splitlines() == [
+        "sample_node: error: fail_config is true: expected false (test of the exit-2 path)"]
+
+
+def test_request_exit_returns_the_requested_code(launch):
+    proc = start_sample(launch, "exit_after:=0.3", "exit_code:=3")
+    assert proc.wait(20) == 3
+    assert proc.stderr.strip() == ""
+
+
+def test_integer_given_for_double_parameter_is_accepted(launch):
+    proc = start_sample(launch, "gain:=3", "offsets:=[1, 2]", "exit_after:=0.2")
+    assert proc.wait(20) == 0, proc.stderr
+    assert proc.stderr.strip() == ""
+
+
+# --------------------------------------------------------------------------- round trip
+def test_probe_round_trip_echoes_position_times_gain_with_same_stamp(launch, probe):
+    proc = start_sample(launch, "gain:=2.5")
+    pongs = probe.collect("pong", JointState)
+    ping = probe.publisher("ping", JointState)
+    assert probe.wait_for_subscribers(ping, 1, timeout=20), proc.stderr
+    assert probe.wait_for_publishers("pong", 1, timeout=20)
+    time.sleep(0.2)  # let the pong subscription match too (reliable: nothing lost afterwards)
+    for k in range(10):
+        ping.publish(runtime.joint_state(["a", "b"], 1_000_000_000 + k, position=[0.1 * k, -1.0]))
+    assert probe.wait_until(lambda: len(pongs) >= 10, timeout=10), (len(pongs), proc.stderr)
+    for k, msg in enumerate(pongs[:10]):
+        assert runtime.stamp_to_ns(msg.header.stamp) == 1_000_000_000 + k
+        np.testing.assert_allclose(msg.position, [0.25 * k, -2.5], rtol=1e-12)
+    assert proc.stop() == 0
+    assert proc.stderr.strip() == ""
+
+
+def test_bad_pings_give_one_throttled_warning_per_reason(launch, probe):
+    proc = start_sample(launch)
+    pongs = probe.collect("pong", JointState)
+    ping = probe.publisher("ping", JointState)
+    assert probe.wait_for_subscribers(ping, 1, timeout=20)
+    for k in range(50):
+        ping.publish(runtime.joint_state(["a", "zz"], k, position=[0.0, 0.0]))   # unknown name
+    ping.publish(runtime.joint_state(["a", "b"], 99, position=[0.0, 0.0]))     # good: marks the end
+    assert probe.wait_until(lambda: len(pongs) >= 1, timeout=10)
+    assert probe.wait_until(lambda: "unknown joint name" in proc.stderr, timeout=5)
+    time.sleep(1.2)   # one more flush period: no further line for the same burst
+    assert proc.stop() == 0
+    lines = [ln for ln in proc.stderr.splitlines() if "unknown joint name" in ln]
+    assert len(lines) == 1, proc.stderr
+    assert "(50 times in the last 1 s)" in lines[0]
+
+
+# --------------------------------------------------------------------------- pure helpers
+def test_stamp_round_trip_including_negative_times():
+    for ns in (0, 1, 999_999_999, 1_000_000_000, 1_797_147_175_947_038_406, -1, -1_500_000_000):
+        stamp = runtime.ns_to_stamp(ns)
+        assert 0 <= stamp.nanosec < 1_000_000_000
+        assert runtime.stamp_to_ns(stamp) == ns
+
+
+def test_joint_state_fields_from_ndarray_list_and_empty():
+    msg = runtime.joint_state(["j1", "j2"], 1_500_000_000, position=np.array([0.5, -0.5]),
+                              velocity=[1, 2])
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1, 500_000_000)
+    assert list(msg.name) == ["j1", "j2"]
+    assert list(msg.position) == [0.5, -0.5] and list(msg.velocity) == [1.0, 2.0]
+    assert len(msg.effort) == 0
