@@ -6,103 +6,61 @@ is checked sample by sample. The closed-loop behaviours with the simulated drive
 test_controller_driver.py.
 """
 import math
-import os
-import random
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import REPO, Probe, Proc
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 200)))
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-
-import rclpy  # noqa: E402
-from geometry_msgs.msg import PoseStamped  # noqa: E402
-from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
-from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
-from rcl_interfaces.srv import SetParameters  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
-
-from omx_control.model import load_robot  # noqa: E402
-from omx_control.nodes.runtime import (COMMAND_QOS, LATCHED_QOS, SENSOR_QOS,  # noqa: E402
-                                       joint_state, stamp_to_ns)
+from omx_control.model import load_robot
+from omx_control.nodes.runtime import (COMMAND_QOS, LATCHED_QOS, SENSOR_QOS, joint_state,
+                                       stamp_to_ns)
 
 ROBOT = load_robot("omx_x")
 NAMES = list(ROBOT.joint_names)
 BIN = Path(sys.executable).parent
 KT = 1.78
+GAINS = REPO / "config" / "gains"
 
 
-class Process:
-    """A node started as its own process, output to a file, always stopped by `stop()`."""
-
-    def __init__(self, tmp_path, name, argv):
-        self.log_path = tmp_path / f"{name}.log"
-        self._log = open(self.log_path, "w")
-        self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
-                                     env=dict(os.environ))
-
-    def output(self):
-        return self.log_path.read_text()
-
-    def wait_for(self, text, timeout=20.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if text in self.output():
-                return True
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        return text in self.output()
-
-    def stop(self):
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self._log.close()
-        return self.proc.returncode
+def start(tmp_path, tag, executable, *args):
+    """A process started like conftest's `launch` (its Proc), for module-scoped fixtures."""
+    import os
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return Proc([str(BIN / executable), *map(str, args)], tmp_path, env, tag)
 
 
-class Probe:
-    """In-process node: publishes joint_states and goals, collects the controller's output."""
+def wait_for_log(proc, text, timeout=10.0):
+    """True once `text` is in the process's log (rclpy logs go to stderr)."""
+    return proc.wait_for_output(text, timeout, stream="stderr")
+
+
+class ControllerProbe(Probe):
+    """conftest's Probe plus what these tests need: a fake driver publishing joint_states with
+    chosen stamps, goal publishers, the controller's outputs collected, parameter sets."""
 
     def __init__(self):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = Node("probe", context=self.context)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.states = self.node.create_publisher(JointState, "joint_states", SENSOR_QOS)
-        self.goal = self.node.create_publisher(JointState, "goal", LATCHED_QOS)
-        self.goal_pose = self.node.create_publisher(PoseStamped, "goal_pose", LATCHED_QOS)
-        self.trajectory = self.node.create_publisher(JointTrajectory, "trajectory", LATCHED_QOS)
-        self.received = {"goal_current": [], "goal_effort": [], "reference": []}
-        for topic, store in self.received.items():
-            self.node.create_subscription(JointState, topic, store.append, COMMAND_QOS)
-        self.set_client = self.node.create_client(SetParameters, "/pdgc_controller/set_parameters")
+        super().__init__("controller_probe")
+        node = self.node
+        self.states = node.create_publisher(JointState, "joint_states", SENSOR_QOS)
+        self.goal = node.create_publisher(JointState, "goal", LATCHED_QOS)
+        self.goal_pose = node.create_publisher(PoseStamped, "goal_pose", LATCHED_QOS)
+        self.trajectory = node.create_publisher(JointTrajectory, "trajectory", LATCHED_QOS)
+        self.received = {topic: self.collect(topic, JointState, 1000)
+                         for topic in ("goal_current", "goal_effort", "reference")}
+        self.set_client = node.create_client(SetParameters, "/pdgc_controller/set_parameters")
 
     def spin(self, seconds):
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.005)
-
-    def spin_until(self, condition, timeout=10.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.005)
-        return condition()
+        import time
+        time.sleep(seconds)
 
     def clear(self):
         for store in self.received.values():
@@ -121,12 +79,12 @@ class Probe:
         """Publish one state; return the command answering its stamp (None if none came) once
         its `reference` message has arrived too (see `reference_for`)."""
         stamp = self.publish_state(q, dq, stamp_ns)
-        self.spin_until(lambda: self.answer(topic, stamp) is not None
+        self.wait_until(lambda: self.answer(topic, stamp) is not None
                         and self.answer("reference", stamp) is not None, timeout)
         return self.answer(topic, stamp)
 
     def answer(self, topic, stamp):
-        for msg in self.received[topic]:
+        for msg in list(self.received[topic]):
             if stamp_to_ns(msg.header.stamp) == stamp:
                 return msg
         return None
@@ -149,18 +107,13 @@ class Probe:
                 p.value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
             request.parameters.append(p)
         future = self.set_client.call_async(request)
-        assert self.spin_until(future.done, 10.0)
+        assert self.wait_until(future.done, 10.0)
         return future.result().results
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 @pytest.fixture(scope="module")
 def probe():
-    p = Probe()
+    p = ControllerProbe()
     yield p
     p.close()
 
@@ -169,16 +122,15 @@ def probe():
 def controller(tmp_path_factory, probe):
     """One controller (pdgc, ISE gains, current output) for the probe tests; stale_timeout 30 s so
     the pauses between tests do not count as stale states (the stale test lowers it)."""
-    tmp = tmp_path_factory.mktemp("controller")
-    gains = Path(__file__).resolve().parents[1] / "config" / "gains" / "paper_ise.yaml"
-    proc = Process(tmp, "controller", [str(BIN / "omx_controller"), "--ros-args",
-                                      "--params-file", str(gains), "-p", "stale_timeout:=30.0"])
-    assert proc.wait_for("ready"), proc.output()
-    assert probe.spin_until(lambda: probe.states.get_subscription_count() > 0, 20.0)
+    proc = start(tmp_path_factory.mktemp("controller"), "controller", "omx_controller",
+                 "--ros-args", "--params-file", GAINS / "paper_ise.yaml",
+                 "-p", "stale_timeout:=30.0")
+    assert wait_for_log(proc, "ready", 30.0), proc.stderr
+    assert probe.wait_for_subscribers(probe.states, timeout=20.0)
     # first state: the controller's clock epoch and hold position
-    assert probe.exchange(np.zeros(4)) is not None, proc.output()
+    assert probe.exchange(np.zeros(4)) is not None, proc.stderr
     yield proc
-    assert proc.stop() == 0, proc.output()
+    assert proc.stop() == 0, proc.stderr
 
 
 def test_every_state_is_answered_once_with_its_stamp(probe, controller):
@@ -190,7 +142,7 @@ def test_every_state_is_answered_once_with_its_stamp(probe, controller):
     for stamp in stamps:
         probe.publish_state(np.zeros(4), stamp_ns=stamp)
         probe.spin(0.002)
-    assert probe.spin_until(lambda: len(probe.received["goal_current"]) >= 40, 5.0)
+    assert probe.wait_until(lambda: len(probe.received["goal_current"]) >= 40, 5.0)
     probe.spin(0.1)
     answered = [stamp_to_ns(m.header.stamp) for m in probe.received["goal_current"]]
     assert sorted(answered) == stamps
@@ -234,14 +186,14 @@ def test_bad_joint_states_are_skipped_and_reported(probe, controller, names, pos
     probe.states.publish(joint_state(names, stamp, position=position, velocity=[0.0] * len(position)))
     probe.spin(0.2)
     assert not [m for m in probe.received["goal_current"] if stamp_to_ns(m.header.stamp) == stamp]
-    assert controller.wait_for(f"bad joint_states skipped ({reason}", timeout=3.0), controller.output()
+    assert wait_for_log(controller, f"bad joint_states skipped ({reason}", timeout=3.0), controller.stderr
     assert probe.exchange(np.zeros(4)) is not None  # still alive and answering
 
 
 def test_goal_outside_joint_limits_is_refused_and_the_hold_stays(probe, controller):
     probe.goal.publish(joint_state(NAMES, probe.now_ns(), position=[0.0, 0.0, 1.6, 0.0]))
-    assert controller.wait_for("goal refused: goal puts joint3 at 1.6000 rad, outside its limits",
-                               timeout=5.0), controller.output()
+    assert wait_for_log(controller, "goal refused: goal puts joint3 at 1.6000 rad, outside its limits",
+                               timeout=5.0), controller.stderr
     msg = probe.exchange(np.zeros(4))
     assert np.array(msg.effort) * KT == pytest.approx(ROBOT.gravity(np.zeros(4)), abs=1e-9)
 
@@ -251,13 +203,13 @@ def test_unreachable_goal_pose_is_refused(probe, controller):
     pose.header.frame_id = "world"
     pose.pose.position.x, pose.pose.position.z = 0.6, 0.1
     probe.goal_pose.publish(pose)
-    assert controller.wait_for("goal_pose refused: target out of reach", timeout=5.0), \
-        controller.output()
+    assert wait_for_log(controller, "goal_pose refused: target out of reach", timeout=5.0), \
+        controller.stderr
     wrong_frame = PoseStamped()
     wrong_frame.header.frame_id = "camera"
     wrong_frame.pose.position.x = 0.2
     probe.goal_pose.publish(wrong_frame)
-    assert controller.wait_for("goal_pose refused: frame 'camera': expected 'world'", timeout=5.0)
+    assert wait_for_log(controller, "goal_pose refused: frame 'camera': expected 'world'", timeout=5.0)
     msg = probe.exchange(np.zeros(4))
     assert np.array(msg.effort) * KT == pytest.approx(ROBOT.gravity(np.zeros(4)), abs=1e-9)
 
@@ -271,12 +223,12 @@ def test_trajectory_with_bad_timing_or_names_is_refused(probe, controller):
         point.time_from_start.sec, point.time_from_start.nanosec = int(t), int((t % 1) * 1e9)
         traj.points.append(point)
     probe.trajectory.publish(traj)
-    assert controller.wait_for("refused: trajectory time_from_start must increase strictly",
-                               timeout=5.0), controller.output()
+    assert wait_for_log(controller, "refused: trajectory time_from_start must increase strictly",
+                               timeout=5.0), controller.stderr
     traj.joint_names = ["a", "b", "c", "d"]
     probe.trajectory.publish(traj)
-    assert controller.wait_for("trajectory refused: positions: unknown joint name", timeout=5.0), \
-        controller.output()
+    assert wait_for_log(controller, "trajectory refused: positions: unknown joint name", timeout=5.0), \
+        controller.stderr
 
 
 @pytest.mark.parametrize("values, reason", [
@@ -307,8 +259,8 @@ def test_pd_desired_gravity_below_the_seed001_bound_warns_with_the_bound(probe, 
     """Seed 001 eq. 23: Kp_i > Σ_j max|∂g_i/∂q_j| (joint2 bound 1.57 N·m/rad on the OM-X)."""
     results = probe.set_parameters(control_law="pd_desired_gravity", kp=[1.0, 1.0, 1.0, 1.0])
     assert results[0].successful
-    assert controller.wait_for("below the seed 001 eq. 23 bound", timeout=5.0)
-    assert "joint2 kp 1 <= 1.5737" in controller.output()
+    assert wait_for_log(controller, "below the seed 001 eq. 23 bound", timeout=5.0)
+    assert "joint2 kp 1 <= 1.5737" in controller.stderr
     probe.set_parameters(control_law="pdgc", kp=[27.2611, 27.9522, 19.1607, 21.2494])
 
 
@@ -317,29 +269,28 @@ def test_stale_states_stop_commands_and_fresh_ones_resume_bumplessly(probe, cont
     holds its own measured position: u = G(θ) with no jump towards the old goal."""
     assert probe.set_parameters(stale_timeout=0.3)[0].successful
     probe.goal.publish(joint_state(NAMES, probe.now_ns(), position=[0.2, 0.2, 0.2, 0.2]))
-    assert controller.wait_for("goal [0.2 0.2 0.2 0.2] accepted", timeout=5.0)
+    assert wait_for_log(controller, "goal [0.2 0.2 0.2 0.2] accepted", timeout=5.0)
     old = probe.exchange(np.zeros(4), stamp_ns=probe.now_ns() - 1_000_000_000, timeout=0.5)
     assert old is None
-    assert controller.wait_for("commanding stopped", timeout=3.0)
+    assert wait_for_log(controller, "commanding stopped", timeout=3.0)
     q_back = np.array([0.05, -0.1, 0.1, 0.0])
     msg = probe.exchange(q_back)
     assert msg is not None
     assert np.array(msg.effort) * KT == pytest.approx(ROBOT.gravity(q_back), abs=1e-9)
-    assert controller.wait_for("fresh joint_states again", timeout=3.0)
+    assert wait_for_log(controller, "fresh joint_states again", timeout=3.0)
     # silence longer than stale_timeout is detected by the timer, and resume holds again
     probe.spin(0.6)
-    assert controller.output().count("commanding stopped") >= 2
+    assert controller.stderr.count("commanding stopped") >= 2
     msg = probe.exchange(np.zeros(4))
     assert np.array(msg.effort) * KT == pytest.approx(ROBOT.gravity(np.zeros(4)), abs=1e-9)
     assert probe.set_parameters(stale_timeout=30.0)[0].successful
 
 
-def test_sigint_stops_the_controller_with_status_0(tmp_path):
-    proc = Process(tmp_path, "c2", [str(BIN / "omx_controller"), "--ros-args", "-r",
-                                    "__node:=pdgc_controller_sigint"])
-    assert proc.wait_for("ready")
+def test_sigint_stops_the_controller_with_status_0(launch):
+    proc = launch("omx_controller", "--ros-args", "-r", "__node:=pdgc_controller_sigint")
+    assert wait_for_log(proc, "ready", 30.0), proc.stderr
     assert proc.stop() == 0
-    assert "Traceback" not in proc.output()
+    assert "Traceback" not in proc.stderr
 
 
 @pytest.mark.parametrize("argument, message", [
