@@ -6,7 +6,6 @@ session's isolated ROS domain (conftest) and talk to it with the in-process prob
 from __future__ import annotations
 
 import signal
-import statistics
 import sys
 import time
 
@@ -72,16 +71,15 @@ def test_sigint_during_imports_and_rclpy_init_exits_0_without_traceback(launch, 
 def test_bad_parameter_value_exits_2_with_exactly_one_stderr_line(launch):
     proc = start_sample(launch, "gain:=30.0")          # range is [0, 10]
     assert proc.wait(20) == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("sample_node: error: ") and "gain" in lines[0]
+    assert proc.stderr.splitlines() == [
+        "sample_node: error: parameter 'gain' = 30.0: expected a value in [0, 10]"], proc.stderr
 
 
 def test_wrong_parameter_type_exits_2_with_exactly_one_stderr_line(launch):
     proc = start_sample(launch, "gain:=abc")
     assert proc.wait(20) == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("sample_node: error: ") and "gain" in lines[0], proc.stderr
+    assert proc.stderr.splitlines() == [
+        "sample_node: error: parameter 'gain' = 'abc' is a string: expected a double"], proc.stderr
 
 
 def test_malformed_ros_args_exit_2_with_exactly_one_stderr_line(launch):
@@ -160,3 +158,119 @@ def test_joint_state_fields_from_ndarray_list_and_empty():
     assert list(msg.name) == ["j1", "j2"]
     assert list(msg.position) == [0.5, -0.5] and list(msg.velocity) == [1.0, 2.0]
     assert len(msg.effort) == 0
+
+
+# --------------------------------------------------------------------------- declare (in-process)
+@pytest.fixture
+def make_node(probe):
+    """Nodes in the probe's Context (not spun), with optional parameter overrides; destroyed after."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    nodes = []
+
+    def make(**overrides):
+        params = [Parameter(k, value=v) for k, v in overrides.items()]
+        node = rclpy.create_node(f"declare_test_{len(nodes)}", context=probe.context,
+                                 parameter_overrides=params)
+        nodes.append(node)
+        return node
+
+    yield make
+    for node in nodes:
+        node.destroy_node()
+
+
+def test_declare_returns_default_and_builds_descriptor_with_range(make_node):
+    from rcl_interfaces.msg import ParameterType
+    node = make_node()
+    assert runtime.declare(node, "rate", 1000.0, "state rate, Hz", float_range=(1.0, 4000.0)) == 1000.0
+    desc = node.describe_parameter("rate")
+    assert desc.description == "state rate, Hz" and desc.type == ParameterType.PARAMETER_DOUBLE
+    r = desc.floating_point_range[0]
+    assert (r.from_value, r.to_value) == (1.0, 4000.0)
+
+
+def test_declare_empty_double_array_is_typed_and_empty(make_node):
+    from rcl_interfaces.msg import ParameterType
+    from rclpy.parameter import Parameter
+    node = make_node()
+    assert runtime.declare(node, "initial_positions", [], "rad", array_type=float) == []
+    assert node.describe_parameter("initial_positions").type == ParameterType.PARAMETER_DOUBLE_ARRAY
+    ok = node.set_parameters([Parameter("initial_positions", value=[0.5, -1.0])])[0]
+    assert ok.successful and list(node.get_parameter("initial_positions").value) == [0.5, -1.0]
+
+
+def test_declare_empty_array_without_type_is_a_programming_error(make_node):
+    with pytest.raises(TypeError):
+        runtime.declare(make_node(), "x", [], "no type")
+
+
+def test_declare_string_array_and_numpy_default(make_node):
+    node = make_node()
+    assert runtime.declare(node, "joints", ("j1", "j2"), "joint names") == ["j1", "j2"]
+    assert runtime.declare(node, "kp", np.array([27.2611, 27.9522]), "N·m/rad") == [27.2611, 27.9522]
+
+
+def test_declare_override_wins_and_integers_become_doubles(make_node):
+    node = make_node(rate=4000, kp=[27, 28])
+    assert runtime.declare(node, "rate", 1000.0, "Hz") == 4000.0
+    assert isinstance(node.get_parameter("rate").value, float)
+    assert runtime.declare(node, "kp", [1.0, 1.0], "N·m/rad") == [27.0, 28.0]
+
+
+def test_declare_out_of_range_override_is_a_config_error_naming_value_and_range(make_node):
+    node = make_node(rate=-5.0)
+    with pytest.raises(runtime.ConfigError, match=r"parameter 'rate' = -5.0: expected a value in \[1, 4000\]"):
+        runtime.declare(node, "rate", 1000.0, "Hz", float_range=(1.0, 4000.0))
+
+
+def test_declare_wrong_type_override_is_a_config_error_naming_both_types(make_node):
+    node = make_node(mode="fast")
+    with pytest.raises(runtime.ConfigError, match="is a string: expected an integer"):
+        runtime.declare(node, "mode", 1, "mode number")
+
+
+def test_declare_array_element_range_checked_at_start_and_on_later_set(make_node):
+    from rclpy.parameter import Parameter
+    node = make_node(kp=[1.0, -2.0])
+    with pytest.raises(runtime.ConfigError, match=r"'kp'\[1\] = -2"):
+        runtime.declare(node, "kp", [1.0, 1.0], "N·m/rad", float_range=(1e-9, 1e4))
+    node2 = make_node()
+    runtime.declare(node2, "kd", [1.0, 1.0], "N·m·s/rad", float_range=(1e-9, 1e4))
+    refused = node2.set_parameters([Parameter("kd", value=[1.0, 0.0])])[0]
+    assert not refused.successful and "'kd'[1] = 0" in refused.reason
+    accepted = node2.set_parameters([Parameter("kd", value=[2, 3])])[0]     # ints → doubles
+    assert accepted.successful and list(node2.get_parameter("kd").value) == [2.0, 3.0]
+
+
+def test_declare_read_only_refuses_later_set(make_node):
+    from rclpy.parameter import Parameter
+    node = make_node()
+    runtime.declare(node, "robot", "omx_x", "robot config", read_only=True)
+    assert not node.set_parameters([Parameter("robot", value="pelican")])[0].successful
+
+
+def test_throttled_warnings_count_per_reason_and_reset_each_flush(make_node):
+    warnings = runtime.ThrottledWarnings(make_node(), period=1000.0)   # timer never fires here
+    for _ in range(7):
+        warnings.note("NaN or inf value", "effort: NaN or inf value (joint2)")
+    warnings.note("unknown joint name")
+    assert warnings.totals == {}
+    warnings.flush()
+    assert warnings.totals == {"NaN or inf value": 7, "unknown joint name": 1}
+    warnings.flush()            # nothing new: nothing logged, totals unchanged
+    warnings.note("unknown joint name")
+    warnings.flush()
+    assert warnings.totals == {"NaN or inf value": 7, "unknown joint name": 2}
+
+
+def test_two_throttled_warnings_with_different_levels_can_both_flush(make_node):
+    node = make_node()
+    a = runtime.ThrottledWarnings(node, period=1000.0, level="warn")
+    b = runtime.ThrottledWarnings(node, period=1000.0, level="error")
+    a.note("x")
+    b.note("y")
+    a.flush()
+    b.flush()    # rclpy raises if one call site changes severity: must not happen
+    assert a.totals == {"x": 1} and b.totals == {"y": 1}

@@ -52,7 +52,7 @@ from omx_control.nodes import (  # noqa: E402  (start-up handlers are installed 
 import rclpy  # noqa: E402
 from builtin_interfaces.msg import Time  # noqa: E402
 from rcl_interfaces.msg import (  # noqa: E402
-    FloatingPointRange, IntegerRange, ParameterDescriptor)
+    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.exceptions import ParameterException  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -199,6 +199,7 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
                 exe = SingleThreadedExecutor()
             exe.add_node(node)
             hook = spin_hook if spin_hook is not None else getattr(node, "on_spin", None)
+            _warm_logging()
             _state.phase = _SPINNING
         except StartupInterrupt:
             _state.phase = _STOPPING
@@ -215,7 +216,22 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
     finally:
         _state.phase = _STOPPING
         _cleanup(node, exe, initialised)
-        _state.phase = _STARTING
+        # stays "stopping": a signal while the interpreter exits only sets the flag, so the
+        # returned status is the process status (a new run_node call starts over)
+
+
+def _warm_logging() -> None:
+    """Pay rclpy's first-log cost now, not in the first warning of the 1 kHz loop.
+
+    rclpy's logger locates its caller with inspect.getframeinfo, whose first call scans every
+    loaded module (~10-15 ms here); later calls ~0.2-0.3 ms. Scanning once after the node's imports
+    leaves ~1 ms for the first real log call.
+    """
+    import inspect
+    try:
+        inspect.getframeinfo(sys._getframe(0), context=1)
+    except Exception:  # noqa: BLE001 - only an optimisation
+        pass
 
 
 def _cleanup(node: Optional[Node], exe: Any, initialised: bool) -> None:
@@ -280,10 +296,35 @@ def _coerce(param: Parameter, want: Parameter.Type) -> Parameter:
     return param
 
 
-def _install_coercion(node: Node) -> None:
-    """Once per node: a pre-set callback that turns ints into doubles for double parameters."""
-    if getattr(node, "_omx_coercion", False):
+_TYPE_WORDS = {
+    Parameter.Type.BOOL: "a bool", Parameter.Type.INTEGER: "an integer",
+    Parameter.Type.DOUBLE: "a double", Parameter.Type.STRING: "a string",
+    Parameter.Type.BOOL_ARRAY: "a list of bools", Parameter.Type.INTEGER_ARRAY: "a list of integers",
+    Parameter.Type.DOUBLE_ARRAY: "a list of doubles", Parameter.Type.STRING_ARRAY: "a list of strings",
+    Parameter.Type.BYTE_ARRAY: "a byte array", Parameter.Type.NOT_SET: "no value",
+}
+
+
+def _range_text(float_range: Optional[tuple], int_range: Optional[tuple]) -> str:
+    low, high = float_range if float_range is not None else int_range  # type: ignore[misc]
+    return f"a value in [{low:g}, {high:g}]"
+
+
+def _check_array_range(name: str, values: Sequence, bounds: tuple) -> Optional[str]:
+    """None, or the reason the first element outside the inclusive ``bounds`` is refused."""
+    low, high = bounds
+    for i, v in enumerate(values):
+        if not low <= v <= high:
+            return f"parameter '{name}'[{i}] = {v:g}: expected a value in [{low:g}, {high:g}]"
+    return None
+
+
+def _install_parameter_hooks(node: Node) -> None:
+    """Once per node: int → double coercion (pre-set) and element ranges of arrays (on-set)."""
+    if getattr(node, "_omx_param_hooks", None) is not None:
         return
+    array_ranges: dict[str, tuple] = {}
+    node._omx_param_hooks = array_ranges  # type: ignore[attr-defined]
 
     def pre_set(parameters: list) -> list:
         out = []
@@ -295,8 +336,35 @@ def _install_coercion(node: Node) -> None:
             out.append(p)
         return out
 
+    def on_set(parameters: list) -> SetParametersResult:
+        for p in parameters:
+            bounds = array_ranges.get(p.name)
+            if bounds is not None and isinstance(p.value, (list, tuple, array.array)):
+                reason = _check_array_range(p.name, p.value, bounds)
+                if reason:
+                    return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
     node.add_pre_set_parameters_callback(pre_set)
-    node._omx_coercion = True  # type: ignore[attr-defined]
+    node.add_on_set_parameters_callback(on_set)
+
+
+def _declare_error(name: str, exc: ParameterException, given: Optional[Parameter],
+                   ptype: Parameter.Type, float_range: Optional[tuple],
+                   int_range: Optional[tuple]) -> ConfigError:
+    """A ConfigError saying what was given and what was expected."""
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+    if given is not None and isinstance(exc, InvalidParameterTypeException):
+        return ConfigError(f"parameter '{name}' = {given.value!r} is {_TYPE_WORDS.get(given.type_, given.type_)}: "
+                           f"expected {_TYPE_WORDS.get(ptype, ptype)}")
+    if (given is not None and isinstance(exc, InvalidParameterValueException)
+            and (float_range is not None or int_range is not None)):
+        return ConfigError(f"parameter '{name}' = {given.value!r}: expected "
+                           f"{_range_text(float_range, int_range)}")
+    text = _one_line(exc)
+    if text.endswith(f": {name}"):      # rclpy appends the parameter name
+        text = text[: -len(name) - 2]
+    return ConfigError(f"parameter '{name}': {text}")
 
 
 def declare(node: Node, name: str, default: ParamValue, description: str, *,
@@ -313,15 +381,21 @@ def declare(node: Node, name: str, default: ParamValue, description: str, *,
             array needs ``array_type`` (e.g. ``declare(node, "initial_positions", [], "...",
             array_type=float)`` → a DOUBLE_ARRAY parameter whose value is ``[]`` unless set).
         description: what it is, with its unit (shown by ``ros2 param describe``).
-        float_range / int_range: inclusive (low, high) bounds; for arrays they apply to every
-            element (checked here, rclpy only checks scalars).
+        float_range / int_range: inclusive (low, high) bounds. Scalars: in the descriptor, checked
+            by rclpy. Arrays: applied to every element, at start-up and on later sets (rclpy
+            itself only checks scalars).
         read_only: cannot change after start-up.
         dynamic_typing: allow any type (then no int→double coercion).
         array_type: element type for array defaults (needed when the default is empty).
-    Integers given for a double (array) parameter (``-p rate:=1000``, ``-p kp:=[27, 28]``) are
-    accepted as doubles, at start-up and in later set_parameters calls.
+        additional_constraints: free text shown by ``ros2 param describe``.
+    Integers given for a double (array) parameter (``-p rate:=1000``, ``-p kp:=[27, 28]``, ints in
+    a params file) are accepted as doubles, at start-up and in later set_parameters calls.
+    Returns:
+        the value: bool/int/float/str, or a list for arrays.
     Raises:
-        ConfigError: the given value is of the wrong type or out of range (message names both).
+        ConfigError: the given value has the wrong type or is out of range, e.g.
+            "parameter 'gain' = 30.0: expected a value in [0, 10]".
+        TypeError: the default itself is unusable (programming error).
     """
     value, ptype = _normalise_default(default, array_type)
     descriptor = ParameterDescriptor(name=name, description=description, read_only=read_only,
@@ -329,18 +403,19 @@ def declare(node: Node, name: str, default: ParamValue, description: str, *,
                                      additional_constraints=additional_constraints)
     if not dynamic_typing:
         descriptor.type = ptype.value
-    if float_range is not None:
+    is_array = ptype in _ARRAY_TYPES.values()
+    if float_range is not None and not is_array:
         descriptor.floating_point_range = [FloatingPointRange(
             from_value=float(float_range[0]), to_value=float(float_range[1]), step=0.0)]
-    if int_range is not None:
+    if int_range is not None and not is_array:
         descriptor.integer_range = [IntegerRange(
             from_value=int(int_range[0]), to_value=int(int_range[1]), step=0)]
-    is_array = ptype in _ARRAY_TYPES.values()
-    if not dynamic_typing and ptype in (Parameter.Type.DOUBLE, Parameter.Type.DOUBLE_ARRAY):
-        overrides = getattr(node, "_parameter_overrides", None)
-        if isinstance(overrides, dict) and name in overrides:
-            overrides[name] = _coerce(overrides[name], ptype)
-        _install_coercion(node)
+    overrides = getattr(node, "_parameter_overrides", None)
+    overrides = overrides if isinstance(overrides, dict) else {}
+    if not dynamic_typing and ptype in (Parameter.Type.DOUBLE, Parameter.Type.DOUBLE_ARRAY) \
+            and name in overrides:
+        overrides[name] = _coerce(overrides[name], ptype)
+    _install_parameter_hooks(node)
     try:
         if is_array and not value:
             # rclpy cannot infer a type from []: declare typed-but-unset, then set [] if no override
@@ -351,14 +426,17 @@ def declare(node: Node, name: str, default: ParamValue, description: str, *,
         else:
             param = node.declare_parameter(name, value, descriptor)
     except ParameterException as exc:
-        raise ConfigError(f"parameter '{name}': {_one_line(exc)}") from None
+        raise _declare_error(name, exc, overrides.get(name), ptype, float_range, int_range) from None
     result = param.value
-    if is_array and (float_range or int_range):
-        low, high = float_range or int_range  # type: ignore[misc]
-        for i, v in enumerate(result):
-            if not low <= v <= high:
-                raise ConfigError(f"parameter '{name}'[{i}] = {v}: expected a value in [{low}, {high}]")
-    return list(result) if is_array else result
+    if is_array:
+        bounds = float_range if float_range is not None else int_range
+        if bounds is not None:
+            reason = _check_array_range(name, result, bounds)
+            if reason:
+                raise ConfigError(reason)
+            node._omx_param_hooks[name] = tuple(bounds)  # type: ignore[attr-defined]
+        return list(result)
+    return result
 
 
 # --------------------------------------------------------------------------- stamps and messages
@@ -432,8 +510,10 @@ class ThrottledWarnings:
         self.totals: dict[str, int] = {}
         self._counts: dict[str, int] = {}
         self._details: dict[str, str] = {}
-        logger = node.get_logger()
-        self._log = {"warn": logger.warning, "error": logger.error, "info": logger.info}[level]
+        if level not in ("warn", "error", "info"):
+            raise ValueError(f"level {level!r}: expected 'warn', 'error' or 'info'")
+        self.level = level
+        self._logger = node.get_logger()
         self._timer = node.create_timer(self.period, self.flush,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -453,4 +533,13 @@ class ThrottledWarnings:
             self.totals[reason] = self.totals.get(reason, 0) + count
             detail = details.get(reason)
             text = f"{reason}: {detail}" if detail else reason
-            self._log(f"{text} ({count} time{'s' if count != 1 else ''} in the last {self.period:g} s)")
+            self._emit(f"{text} ({count} time{'s' if count != 1 else ''} in the last {self.period:g} s)")
+
+    def _emit(self, line: str) -> None:
+        # one call site per severity: rclpy refuses a call site whose severity changes
+        if self.level == "warn":
+            self._logger.warning(line)
+        elif self.level == "error":
+            self._logger.error(line)
+        else:
+            self._logger.info(line)
