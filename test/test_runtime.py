@@ -108,6 +108,34 @@ def test_integer_given_for_double_parameter_is_accepted(launch):
     assert proc.stderr.strip() == ""
 
 
+def test_spin_hook_on_spin_is_called_after_each_spin_and_can_request_exit(launch):
+    # each spin_once waits at most 50 ms, so 5 spins of an idle node end well within 10 s
+    proc = start_sample(launch, "exit_spins:=5", "exit_code:=4")
+    assert proc.wait(20) == 4, proc.stderr
+    assert "sample_node: spins 5" in proc.stdout
+    assert proc.stderr.strip() == ""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_right_after_package_import_exits_0_quietly(launch, sig):
+    # the start-up cover itself: a signal while a node module is still importing its dependencies
+    code = ("import omx_control.nodes, os, signal, time\n"
+            f"os.kill(os.getpid(), {int(sig)})\n"
+            "time.sleep(5)\nprint('not reached')")
+    proc = launch(sys.executable, "-c", code)
+    assert proc.wait(10) == 0
+    assert proc.stderr == "" and "not reached" not in proc.stdout
+
+
+def test_session_domain_is_random_in_1_101_localhost_and_inherited_by_children(launch, ros_domain):
+    import os
+    assert 1 <= ros_domain <= 101 and os.environ["ROS_DOMAIN_ID"] == str(ros_domain)
+    proc = launch(sys.executable, "-c", "import os; print(os.environ['ROS_DOMAIN_ID'], "
+                  "os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'], 'ROS_LOCALHOST_ONLY' in os.environ)")
+    assert proc.wait(10) == 0
+    assert proc.stdout.split() == [str(ros_domain), "LOCALHOST", "False"]
+
+
 # --------------------------------------------------------------------------- round trip
 def test_probe_round_trip_echoes_position_times_gain_with_same_stamp(launch, probe):
     proc = start_sample(launch, "gain:=2.5")
@@ -124,6 +152,32 @@ def test_probe_round_trip_echoes_position_times_gain_with_same_stamp(launch, pro
         np.testing.assert_allclose(msg.position, [0.25 * k, -2.5], rtol=1e-12)
     assert proc.stop() == 0
     assert proc.stderr.strip() == ""
+
+
+def test_sigint_during_a_slow_callback_stops_cleanly_after_it(launch, probe):
+    proc = start_sample(launch, "ping_delay:=1.0")
+    ping = probe.publisher("ping", JointState)
+    assert probe.wait_for_subscribers(ping, 1, timeout=20)
+    ping.publish(runtime.joint_state(["a", "b"], 1, position=[0.0, 0.0]))
+    assert proc.wait_for_output("sample_node: ping received", timeout=10)
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(10) == 0
+    assert time.monotonic() - t0 < 5.0
+    assert proc.stderr.strip() == ""
+
+
+def test_third_sigint_ends_a_stuck_callback_with_130_and_no_traceback(launch, probe):
+    proc = start_sample(launch, "ping_delay:=3600")
+    ping = probe.publisher("ping", JointState)
+    assert probe.wait_for_subscribers(ping, 1, timeout=20)
+    ping.publish(runtime.joint_state(["a", "b"], 1, position=[0.0, 0.0]))
+    assert proc.wait_for_output("sample_node: ping received", timeout=10)
+    for _ in range(3):
+        proc.send_signal(signal.SIGINT)
+        time.sleep(0.05)
+    assert proc.wait(5) == 130
+    assert_clean(proc.stderr)
 
 
 def test_bad_pings_give_one_throttled_warning_per_reason(launch, probe):

@@ -4,7 +4,8 @@ Importing this package installs the *start-up* SIGINT/SIGTERM handlers (cheap, n
 Ctrl-C while a node module is still importing rclpy/numpy ends the process quietly:
 the handler raises `StartupInterrupt` (a KeyboardInterrupt subclass, so pytest and scripts stop as
 usual), and if nothing catches it a sys.excepthook wrapper exits with status 0, no traceback.
-`runtime.run_node` switches the handlers to "set a flag" while the node spins.
+`runtime.run_node` switches the handlers to "set a flag" while the node spins; the third signal
+after that ends the process at once with status 130 (for a callback that never returns).
 Node modules outside this package (omx_sim_driver.node) should import
 `omx_control.nodes.runtime` before rclpy to get the same cover.
 """
@@ -34,17 +35,24 @@ class _RunState:
         self.stop_requested = False
         self.exit_code = 0
         self.signal_name = None  # str once a signal arrived
+        self.signals = 0         # signals received while spinning / stopping
 
 
 _state = _RunState()
 
 
+#: signals while spinning/stopping after which the process ends at once (a callback that hangs)
+FORCE_EXIT_AFTER = 3
+
+
 def _on_signal(signum: int, frame: object) -> None:
     _state.signal_name = signal.Signals(signum).name
-    if _state.phase == _STARTING:
-        _state.stop_requested = True
-        raise StartupInterrupt(_state.signal_name)
     _state.stop_requested = True
+    if _state.phase == _STARTING:
+        raise StartupInterrupt(_state.signal_name)
+    _state.signals += 1
+    if _state.signals >= FORCE_EXIT_AFTER:   # third Ctrl-C: a callback is stuck; no traceback
+        os._exit(130)
 
 
 def _quiet_excepthook(previous):  # noqa: ANN001, ANN202

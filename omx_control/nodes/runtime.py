@@ -77,7 +77,7 @@ __all__ = [
 
 # --------------------------------------------------------------------------- QoS
 #: joint_states and other samples: reliable, keep-last 100. Depth 100 = 100 ms at 1 kHz (25 ms at
-#: 4 kHz): a Python stall (GC, first log call ~17 ms) on either side must not drop samples, and
+#: 4 kHz): a Python stall (GC, a first log call 10-17 ms) on either side must not drop samples, and
 #: reliable delivery keeps the lockstep driver from waiting on a command that was silently lost.
 SENSOR_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -182,7 +182,7 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
     if executor not in ("events", "single"):
         raise ValueError(f"executor {executor!r}: expected 'events' or 'single'")
     program = _program_name(factory, name)
-    _state.phase, _state.stop_requested, _state.exit_code = _STARTING, False, 0
+    _state.phase, _state.stop_requested, _state.exit_code, _state.signals = _STARTING, False, 0, 0
     install_startup_handlers()
     node: Optional[Node] = None
     exe = None

@@ -14,6 +14,9 @@ Parameters (all with descriptors):
     fail_config  bool                     raise ConfigError from __init__ (exit 2 path)
     exit_after   double, s (<= 0: never)  request_exit(exit_code) after this long
     exit_code    int in [0, 255]
+    ping_delay   double >= 0, s           sleep inside the ping callback (a slow / stuck callback)
+    exit_spins   int >= 0                 request_exit(exit_code) from on_spin after this many spins
+                                          (0: never); prints "sample_node: spins N" then
 """
 from omx_control.nodes import runtime  # first: start-up signal cover (needs the repo on sys.path)
 import sys  # noqa: E402
@@ -43,6 +46,10 @@ class SampleNode(Node):
         exit_after = runtime.declare(self, "exit_after", 0.0, "request_exit after this, s (<=0 never)")
         self.exit_code = runtime.declare(self, "exit_code", 0, "status for request_exit",
                                          int_range=(0, 255))
+        self.exit_spins = runtime.declare(self, "exit_spins", 0, "on_spin calls before request_exit",
+                                          int_range=(0, 1_000_000))
+        self.ping_delay = runtime.declare(self, "ping_delay", 0.0, "sleep in the ping callback, s",
+                                          float_range=(0.0, 3600.0))
         if fail:
             raise ConfigError("fail_config is true: expected false (test of the exit-2 path)")
         if delay > 0:
@@ -58,6 +65,9 @@ class SampleNode(Node):
         print("sample_node: ready", flush=True)
 
     def on_ping(self, msg: JointState) -> None:
+        if self.ping_delay > 0:
+            print("sample_node: ping received", flush=True)
+            time.sleep(self.ping_delay)
         try:
             q = self.order.order(msg.name, msg.position, field="position", limit=1e6)
         except JointInputError as err:
@@ -70,6 +80,9 @@ class SampleNode(Node):
 
     def on_spin(self) -> None:
         self.spins += 1
+        if self.spins == self.exit_spins:
+            print(f"sample_node: spins {self.spins}", flush=True)
+            runtime.request_exit(self.exit_code)
 
 
 def main(args=None) -> int:
