@@ -26,11 +26,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-try:
-    from omx_control.errors import ConfigError
-except ImportError:  # the runtime helper's module has not landed yet
-    class ConfigError(ValueError):
-        """Bad configuration (fallback until omx_control.errors exists)."""
+from omx_control.errors import ConfigError
 
 MOTOR_MODELS = ("ideal", "dc_motor")
 OVERLOAD_BIT = 5
@@ -486,6 +482,8 @@ class ServoBank:
             if np.any(trip):
                 self.watchdog_tripped |= trip
                 self.goal_current_a = np.where(trip, 0.0, self.goal_current_a)
+                if self.motor_model == "ideal":      # the ideal motor follows its goal at once
+                    self.present_current_a = np.where(trip, 0.0, self.present_current_a)
         at_limit = self.output_enabled & (np.abs(self.goal_current_a) >= self.current_limit_a * (1.0 - 1e-9))
         self.at_limit_s = np.where(at_limit, self.at_limit_s + dt_s, 0.0)
         over = self.at_limit_s >= self.overload_time_s - _TIME_EPS

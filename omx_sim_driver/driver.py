@@ -1,0 +1,253 @@
+"""The simulated XM430 bus + arm as a pure state machine: the driver node's functional core (no ROS).
+
+`DriverCore` owns the plant (arm + ServoBank) and implements DESIGN §6 / issue 3 on plain arrays:
+- commands (`goal_current` in A, `goal_effort` in N·m -> A with k_t) are validated (joint_io: empty, length,
+  NaN/inf, unknown / missing / duplicate names, absurd magnitude) and, in lockstep, matched against the stamp
+  of the state they answer; a rejected or late command leaves the last valid one in force (the servos'
+  Goal Current registers hold it: zero-order hold);
+- `lockstep`: one period is integrated per answered state (or per `command_timeout` once a first valid command
+  arrived); sample times are t0 + k T exactly;
+- `realtime`: `PeriodScheduler` turns wall-clock ticks into the number of periods due, counting missed periods
+  and jitter;
+- counters and per-servo registers for the diagnostics.
+Times are int nanoseconds (ROS stamps), SI units everywhere else.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from omx_control.joint_io import JointInputError, JointOrder
+
+from .plant import Plant
+from .servo import HARDWARE_ERROR_BITS, MOTOR_MODELS, ConfigError, ServoBank, load_servo_params
+
+MODES = ("realtime", "lockstep")
+#: A command beyond this many times the Current Limit (A, or its torque in N·m) is not a saturating
+#: request but garbage (units mix-up, uninitialised memory): rejected as "absurd magnitude".
+ABSURD_FACTOR = 100.0
+STALE = "stale stamp"
+REFUSED = "refused by bus watchdog"
+XM430_CURRENT_LIMIT_A = 1193 * 2.69e-3
+
+
+@dataclass(frozen=True)
+class DriverConfig:
+    """The driver's parameters (DESIGN §6), SI units; validated by DriverCore."""
+    joints: tuple = ()                     # topic joint names, in the robot's joint order; () = the robot's
+    rate_hz: float = 1000.0
+    mode: str = "realtime"
+    command_timeout_s: float = 0.1
+    substeps: int = 4
+    initial_positions: tuple = ()          # rad; () = zeros (seed 000's initial configuration)
+    robot: str = "omx_x"
+    payload_kg: float = 0.0
+    motor_model: str = "ideal"
+    torque_constant: float = 1.78          # N·m/A
+    current_limit_a: float = XM430_CURRENT_LIMIT_A
+    bus_watchdog: int = 0                  # 20 ms units, 0 = off
+    friction: bool = False
+    quantize: bool = False
+    overload_time_s: float = 1.0
+    servo_config: str = "xm430_w350"
+
+
+class PeriodScheduler:
+    """Realtime bookkeeping: which periods are due at a wall-clock tick, missed periods and jitter.
+
+    Period k is scheduled at start_ns + k·period_ns (k = 1, 2, ...). `due(now_ns)` returns how many periods
+    to integrate now (0 for an early wake-up); more than one means the tick(s) in between were missed.
+    Jitter = lateness of the tick behind the schedule of the latest due period, kept for the last `keep` ticks.
+    """
+
+    def __init__(self, period_ns: int, start_ns: int, keep: int = 120_000, max_catch_up: int = 50):
+        self.period_ns = int(period_ns)
+        self.start_ns = int(start_ns)
+        self.done = 0
+        self.ticks = 0
+        self.missed = 0
+        self.dropped = 0
+        self.max_catch_up = int(max_catch_up)
+        self._jitter = np.zeros(int(keep))
+        self._count = 0
+
+    def due(self, now_ns: int) -> int:
+        target = (int(now_ns) - self.start_ns) // self.period_ns
+        due = target - self.done
+        if due <= 0:
+            return 0
+        self.ticks += 1
+        self.missed += due - 1
+        self._jitter[self._count % self._jitter.size] = (now_ns - self.start_ns - target * self.period_ns) * 1e-9
+        self._count += 1
+        if due > self.max_catch_up:          # a long stall: do not spiral, let the simulation fall behind
+            self.dropped += due - self.max_catch_up
+            self.done = target - self.max_catch_up
+            due = self.max_catch_up
+        self.done += due
+        return due
+
+    def stats(self) -> dict:
+        """missed periods, their fraction, jitter mean / p99 / max (s) over the kept ticks."""
+        jitter = self._jitter[:min(self._count, self._jitter.size)]
+        scheduled = self.done + self.dropped
+        return {"ticks": self.ticks, "missed_periods": self.missed, "dropped_periods": self.dropped,
+                "missed_fraction": self.missed / scheduled if scheduled else 0.0,
+                "jitter_mean_s": float(jitter.mean()) if jitter.size else 0.0,
+                "jitter_p99_s": float(np.percentile(jitter, 99)) if jitter.size else 0.0,
+                "jitter_max_s": float(jitter.max()) if jitter.size else 0.0}
+
+
+@dataclass
+class CommandOutcome:
+    """Result of one command message: `answers` = it answers the pending lockstep state (integrate now);
+    `reason`/`detail` name why it was rejected (None when accepted)."""
+    answers: bool = False
+    reason: str | None = None
+    detail: str = ""
+
+
+class DriverCore:
+    """Plant + servos + command handling of the simulated driver (see the module docstring)."""
+
+    def __init__(self, config: DriverConfig, *, start_ns: int = 0):
+        from omx_control.model import load_robot   # bottom floor; imported here to keep servo/plant light
+        cfg = config
+        if cfg.mode not in MODES:
+            raise ConfigError(f"mode {cfg.mode!r}: expected one of {', '.join(MODES)}")
+        if cfg.motor_model not in MOTOR_MODELS:
+            raise ConfigError(f"motor_model {cfg.motor_model!r}: expected one of {', '.join(MOTOR_MODELS)}")
+        if not np.isfinite(cfg.rate_hz) or cfg.rate_hz <= 0:
+            raise ConfigError(f"rate {cfg.rate_hz!r} Hz: expected a value > 0")
+        if not np.isfinite(cfg.command_timeout_s) or cfg.command_timeout_s <= 0:
+            raise ConfigError(f"command_timeout {cfg.command_timeout_s!r} s: expected a value > 0")
+        robot = load_robot(cfg.robot)
+        joints = tuple(cfg.joints) or tuple(robot.joint_names)
+        if len(joints) != robot.n:
+            raise ConfigError(f"joints has {len(joints)} names, robot {robot.name!r} has {robot.n} joints "
+                              f"{list(robot.joint_names)}")
+        self.order = JointOrder(joints)          # ConfigError on duplicates
+        self.joints = list(joints)
+        n = robot.n
+        q0 = np.zeros(n) if len(cfg.initial_positions) == 0 else np.asarray(cfg.initial_positions, dtype=float)
+        if q0.shape != (n,):
+            raise ConfigError(f"initial_positions has {q0.size} values: expected {n} (rad)")
+        params = load_servo_params(cfg.servo_config).with_overrides(
+            torque_constant_nm_per_a=cfg.torque_constant, current_limit_a=cfg.current_limit_a,
+            overload_time_s=cfg.overload_time_s)
+        servos = ServoBank(params, (n,), motor_model=cfg.motor_model, quantize=cfg.quantize,
+                           bus_watchdog=cfg.bus_watchdog)
+        self.plant = Plant(robot, servos, rate_hz=cfg.rate_hz, substeps=cfg.substeps, q0=q0,
+                           payload_kg=cfg.payload_kg, friction=cfg.friction)
+        self.config = cfg
+        self.servos = servos
+        self.robot = robot
+        self.lockstep = cfg.mode == "lockstep"
+        self.period_ns = int(round(1e9 / cfg.rate_hz))
+        self.start_ns = int(start_ns)
+        self.k_t = servos.torque_constant
+        self._current_bound = ABSURD_FACTOR * servos.current_limit_a
+        self._effort_bound = self._current_bound * self.k_t
+        self.have_command = False
+        self.accepted = 0
+        self.timeouts = 0
+        self.rejections: Counter = Counter()
+
+    # ---------------------------------------------------------------------------------------- time
+    @property
+    def step_index(self) -> int:
+        return self.plant.steps
+
+    @property
+    def stamp_ns(self) -> int:
+        """Sample time of the current state: start + k·T (ns)."""
+        return self.start_ns + self.plant.steps * self.period_ns
+
+    def advance(self, periods: int = 1) -> None:
+        """Integrate `periods` control periods with the goal currents in force (zero-order hold)."""
+        for _ in range(periods):
+            self.plant.step()
+
+    def on_timeout(self) -> bool:
+        """Lockstep: no answer within command_timeout. Once a valid command exists, integrate one period with
+        it (True); before the first valid command, do not advance (False: republish the state)."""
+        if not self.have_command:
+            return False
+        self.timeouts += 1
+        self.advance()
+        return True
+
+    # ------------------------------------------------------------------------------------- commands
+    def command(self, kind: str, names, values, stamp_ns: int) -> CommandOutcome:
+        """A goal_current (kind 'current', A) or goal_effort ('effort', N·m) message, stamped stamp_ns."""
+        try:
+            bound = self._current_bound if kind == "current" else self._effort_bound
+            value = self.order.order(names, values, field=f"goal_{kind}.effort", limit=bound)
+        except JointInputError as err:
+            return self._reject(err.reason, str(err))
+        if self.lockstep and stamp_ns != self.stamp_ns:
+            return self._reject(STALE, f"goal_{kind} stamped {stamp_ns * 1e-9:.6f} s, the state waiting for an "
+                                       f"answer is {self.stamp_ns * 1e-9:.6f} s")
+        current = value if kind == "current" else value / self.k_t
+        accepted = self.plant.write_goal_current(current)
+        self.have_command = True
+        outcome = CommandOutcome(answers=self.lockstep)
+        if not accepted.all():
+            bad = [self.joints[i] for i in np.flatnonzero(~accepted)]
+            self.rejections[REFUSED] += 1
+            outcome.reason, outcome.detail = REFUSED, f"joints {bad}: call ~/reboot or ~/torque_enable"
+        else:
+            self.accepted += 1
+        return outcome
+
+    def _reject(self, reason: str, detail: str) -> CommandOutcome:
+        self.rejections[reason] += 1
+        return CommandOutcome(False, reason, detail)
+
+    # --------------------------------------------------------------------------------------- servos
+    def reboot(self) -> tuple[bool, str]:
+        """~/reboot: every servo rebooted (errors cleared, goal 0, watchdog re-armed, torque on again)."""
+        errors = self.servos.hardware_error.copy()
+        self.servos.reboot()
+        cleared = [f"{self.joints[i]}: 0x{int(e):02x}" for i, e in enumerate(errors) if e]
+        return True, "rebooted" + (f", cleared hardware errors {', '.join(cleared)}" if cleared else "")
+
+    def torque_enable(self, enable: bool) -> tuple[bool, str]:
+        """~/torque_enable (SetBool)."""
+        return self.servos.set_torque_enable(bool(enable))
+
+    # ------------------------------------------------------------------------------------ reporting
+    def sample(self):
+        """(stamp ns, position rad, velocity rad/s, effort N·m = k_t × present current) of the current state."""
+        q, dq, _current, effort = self.plant.report()
+        return self.stamp_ns, q, dq, effort
+
+    def servo_status(self) -> list[dict]:
+        """Per servo: registers in SI and raw units, for diagnostics."""
+        s = self.servos
+        _q, _dq, present, _effort = self.plant.report()
+        raw_present, raw_goal = s.raw_current(present), s.raw_current(s.goal_current_a)
+        watchdog = s.watchdog_register
+        out = []
+        for i, name in enumerate(self.joints):
+            error = int(s.hardware_error[i])
+            out.append({
+                "joint": name,
+                "present_current_a": float(present[i]),
+                "present_current_raw": None if raw_present is None else int(raw_present[i]),
+                "goal_current_a": float(s.goal_current_a[i]),
+                "goal_current_raw": None if raw_goal is None else int(raw_goal[i]),
+                "hardware_error_status": error,
+                "hardware_errors": [text for bit, text in HARDWARE_ERROR_BITS.items() if error & (1 << bit)],
+                "torque_enable": bool(s.torque_enabled[i]),
+                "bus_watchdog": int(watchdog[i]),
+            })
+        return out
+
+    def driver_status(self) -> dict:
+        return {"mode": self.config.mode, "motor_model": self.config.motor_model, "rate_hz": self.config.rate_hz,
+                "steps": self.plant.steps, "sim_time_s": self.plant.time_s, "accepted_commands": self.accepted,
+                "rejected_commands": int(sum(self.rejections.values())), "rejections": dict(self.rejections),
+                "command_timeouts": self.timeouts}

@@ -1,0 +1,195 @@
+"""`omx_driver`: the simulated DYNAMIXEL XM430 bus + arm as a ROS 2 node (DESIGN §4, §6; issue 3).
+
+Thin: parameters -> DriverConfig, messages <-> arrays, everything else in omx_sim_driver.driver.DriverCore.
+Topics: subscribes `goal_current` (A) and `goal_effort` (N·m), publishes `joint_states` (rad, rad/s,
+effort N·m = k_t × present current, stamp = sample time), `diagnostics` and, in lockstep, `clock`.
+Services: `~/reboot` (std_srvs/Trigger), `~/torque_enable` (std_srvs/SetBool).
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+from omx_control.nodes import runtime  # noqa: I001  (first: start-up signal cover)
+from omx_control.nodes.runtime import COMMAND_QOS, SENSOR_QOS, ThrottledWarnings, declare, joint_state
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+
+from .driver import MODES, XM430_CURRENT_LIMIT_A, DriverConfig, DriverCore, PeriodScheduler
+from .servo import MOTOR_MODELS
+
+
+class DriverNode(Node):
+    """Simulated XM430 servos in current mode driving the arm model."""
+
+    NODE_NAME = "omx_driver"
+
+    def __init__(self) -> None:
+        super().__init__(self.NODE_NAME)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.core = DriverCore(self._declare_parameters(), start_ns=0)
+        if not self.core.lockstep:  # realtime: sample times are ROS (wall) time
+            self.core.start_ns = self.get_clock().now().nanoseconds
+        self.names = self.core.joints
+        self.warnings = ThrottledWarnings(self, period=1.0)
+        self.state_pub = self.create_publisher(JointState, "joint_states", SENSOR_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.clock_pub = self.create_publisher(ClockMsg, "clock", SENSOR_QOS) if self.core.lockstep else None
+        self.create_subscription(JointState, "goal_current", self.on_goal_current, COMMAND_QOS)
+        self.create_subscription(JointState, "goal_effort", self.on_goal_effort, COMMAND_QOS)
+        self.create_service(Trigger, "~/reboot", self.on_reboot)
+        self.create_service(SetBool, "~/torque_enable", self.on_torque_enable)
+        self.create_timer(1.0 / self.diagnostics_rate, self.publish_diagnostics, clock=steady)
+        self.scheduler = None
+        self._published_ns = time.monotonic_ns()
+        if self.core.lockstep:
+            self._timeout_ns = int(self.core.config.command_timeout_s * 1e9)
+            self.create_timer(min(self.core.config.command_timeout_s / 4, 0.01), self.on_watch, clock=steady)
+        else:
+            self.scheduler = PeriodScheduler(self.core.period_ns, time.monotonic_ns())
+            self.create_timer(self.core.period_ns * 1e-9, self.on_tick, clock=steady)
+        self.publish_state()
+
+    def _declare_parameters(self) -> DriverConfig:
+        from omx_control.model import load_robot
+        robot_name = declare(self, "robot", "omx_x", "robot config name (config/robots) or path to a robot YAML",
+                             read_only=True)
+        robot = load_robot(robot_name)   # ConfigError names an unknown robot
+        d = DriverConfig()
+        cfg = DriverConfig(
+            robot=robot_name,
+            joints=tuple(declare(self, "joints", list(robot.joint_names),
+                                 "joint names on the topics, in the robot's joint order", read_only=True)),
+            rate_hz=declare(self, "rate", d.rate_hz, "control / state rate, Hz", float_range=(0.1, 100000.0),
+                            read_only=True),
+            mode=declare(self, "mode", d.mode, f"{' | '.join(MODES)}: wall-clock timer, or one period per "
+                         "answered state (deterministic)", read_only=True),
+            command_timeout_s=declare(self, "command_timeout", d.command_timeout_s,
+                                      "lockstep: wait this long for the answering command, s",
+                                      float_range=(1e-4, 3600.0), read_only=True),
+            substeps=declare(self, "substeps", d.substeps, "RK4 steps per control period", int_range=(1, 1000),
+                             read_only=True),
+            initial_positions=tuple(declare(self, "initial_positions", [0.0] * robot.n,
+                                            "initial joint positions, rad", read_only=True)),
+            payload_kg=declare(self, "payload", d.payload_kg, "point mass at the end effector, kg",
+                               float_range=(0.0, 100.0), read_only=True),
+            motor_model=declare(self, "motor_model", d.motor_model,
+                                f"{' | '.join(MOTOR_MODELS)}: torque = k_t I* at once, or seed 001 eqs. (1)-(2), (33)",
+                                read_only=True),
+            torque_constant=declare(self, "torque_constant", d.torque_constant,
+                                    "k_t, N·m/A (goal_effort -> A, effort = k_t × present current)",
+                                    float_range=(1e-6, 1000.0), read_only=True),
+            current_limit_a=declare(self, "current_limit", XM430_CURRENT_LIMIT_A,
+                                    "Current Limit, A (XM430 default and max 1193 × 2.69 mA)",
+                                    float_range=(1e-6, 1000.0), read_only=True),
+            bus_watchdog=declare(self, "bus_watchdog", d.bus_watchdog, "Bus Watchdog, 20 ms units, 0 = off",
+                                 int_range=(0, 127), read_only=True),
+            friction=declare(self, "friction", d.friction, "viscous + Coulomb joint friction (servo config)",
+                             read_only=True),
+            quantize=declare(self, "quantize", d.quantize, "goal current to 2.69 mA, reports at the servo's "
+                             "resolutions (4096 pulse/rev, 0.229 rpm, 2.69 mA)", read_only=True),
+            overload_time_s=declare(self, "overload_time", d.overload_time_s,
+                                    "time at the Current Limit before the overload error, s",
+                                    float_range=(1e-3, 3600.0), read_only=True),
+            servo_config=declare(self, "servo_config", d.servo_config,
+                                 "servo config name (config/servos) or path to a servo YAML", read_only=True),
+        )
+        self.diagnostics_rate = declare(self, "diagnostics_rate", 2.0, "diagnostics publication rate, Hz",
+                                        float_range=(0.01, 100.0), read_only=True)
+        return cfg
+
+    # ------------------------------------------------------------------------------------------ state
+    def publish_state(self) -> None:
+        stamp_ns, q, dq, effort = self.core.sample()
+        msg = joint_state(self.names, stamp_ns, q, dq, effort)
+        if self.clock_pub is not None:
+            clock = ClockMsg()
+            clock.clock = msg.header.stamp
+            self.clock_pub.publish(clock)
+        self.state_pub.publish(msg)
+        self._published_ns = time.monotonic_ns()
+
+    def on_tick(self) -> None:
+        """Realtime: integrate the periods due at this wall-clock time, publish the newest state."""
+        due = self.scheduler.due(time.monotonic_ns())
+        if due:
+            self.core.advance(due)
+            self.publish_state()
+
+    def on_watch(self) -> None:
+        """Lockstep: no answer within command_timeout -> integrate with the last command; before the first
+        valid command, republish the waiting state (at least every 0.1 s, for late-joining controllers)."""
+        wait_ns = self._timeout_ns if self.core.have_command else min(self._timeout_ns, 100_000_000)
+        if time.monotonic_ns() - self._published_ns >= wait_ns:
+            self.core.on_timeout()
+            self.publish_state()
+
+    # --------------------------------------------------------------------------------------- commands
+    def on_goal_current(self, msg: JointState) -> None:
+        self._command("current", msg)
+
+    def on_goal_effort(self, msg: JointState) -> None:
+        self._command("effort", msg)
+
+    def _command(self, kind: str, msg: JointState) -> None:
+        stamp = msg.header.stamp
+        outcome = self.core.command(kind, msg.name, msg.effort, stamp.sec * 1_000_000_000 + stamp.nanosec)
+        if outcome.reason is not None:
+            self.warnings.note(f"goal_{kind} rejected: {outcome.reason}", outcome.detail)
+        if outcome.answers:
+            self.core.advance()
+            self.publish_state()
+
+    # --------------------------------------------------------------------------------------- services
+    def on_reboot(self, _request, response):
+        response.success, response.message = self.core.reboot()
+        return response
+
+    def on_torque_enable(self, request, response):
+        response.success, response.message = self.core.torque_enable(request.data)
+        return response
+
+    # ------------------------------------------------------------------------------------ diagnostics
+    def publish_diagnostics(self) -> None:
+        array = DiagnosticArray()
+        array.header.stamp = ns_stamp(self.core.stamp_ns)
+        for servo in self.core.servo_status():
+            status = DiagnosticStatus(name=f"{self.NODE_NAME}: {servo['joint']}", hardware_id=servo["joint"])
+            if servo["hardware_error_status"]:
+                status.level, status.message = DiagnosticStatus.ERROR, "hardware error: " + ", ".join(
+                    servo["hardware_errors"])
+            elif servo["bus_watchdog"] == -1:
+                status.level, status.message = DiagnosticStatus.WARN, "bus watchdog tripped"
+            elif not servo["torque_enable"]:
+                status.level, status.message = DiagnosticStatus.WARN, "torque disabled"
+            else:
+                status.level, status.message = DiagnosticStatus.OK, "ok"
+            status.values = [KeyValue(key=k, value=str(v)) for k, v in servo.items() if k not in ("joint",)]
+            array.status.append(status)
+        info = self.core.driver_status()
+        if self.scheduler is not None:
+            info.update(self.scheduler.stats())
+        bus = DiagnosticStatus(name=f"{self.NODE_NAME}: bus", hardware_id="bus", level=DiagnosticStatus.OK,
+                               message=f"{info['mode']}, {info['rejected_commands']} rejected commands")
+        rejections = info.pop("rejections")
+        bus.values = [KeyValue(key=k, value=str(v)) for k, v in info.items()]
+        bus.values += [KeyValue(key=f"rejected: {reason}", value=str(count)) for reason, count in rejections.items()]
+        array.status.append(bus)
+        self.diag_pub.publish(array)
+
+
+def ns_stamp(ns: int):
+    return runtime.ns_to_stamp(ns)
+
+
+def main(args=None) -> None:
+    sys.exit(runtime.run_node(DriverNode, args))
+
+
+if __name__ == "__main__":
+    main()

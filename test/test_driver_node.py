@@ -1,0 +1,442 @@
+"""The `omx_driver` node over DDS (issue 3 "Tests"): the driver runs as its own process (conftest `launch`),
+an in-process probe (conftest `probe`) answers its joint_states and reads diagnostics.
+
+Most runs are lockstep, so they are deterministic and cost a few seconds of wall time however loaded the
+machine is. Pure servo / plant behaviour is unit-tested in test_servo.py / test_plant.py; these tests prove
+the wiring and the node contract, each with numbers.
+"""
+import math
+import signal
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from omx_control.config import config_path
+from omx_control.model import load_robot
+from omx_control.nodes.runtime import joint_state, stamp_to_ns
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+
+ROBOT = load_robot("omx_x")
+NAMES = list(ROBOT.joint_names)
+KT = 1.78
+LSB = 2.69e-3
+LIMIT_A = 1193 * LSB
+Q_START = [0.0, -1.0, 1.0, 0.0]
+
+
+def params(**kw):
+    """--ros-args -p name:=value for the driver (lists in YAML flow style)."""
+    args = ["--ros-args"]
+    for key, value in kw.items():
+        if isinstance(value, bool):
+            text = "true" if value else "false"
+        elif isinstance(value, (list, tuple)):
+            text = "[" + ",".join(repr(float(v)) for v in value) + "]"
+        else:
+            text = str(value)
+        args += ["-p", f"{key}:={text}"]
+    return args
+
+
+class Bus:
+    """The probe's side of the driver's topics. `answer(msg) -> (kind, values) | None` is called for every
+    joint_states sample on the probe's executor thread and published with the sample's stamp."""
+
+    def __init__(self, probe, answer=None):
+        self.probe = probe
+        self.answer = answer
+        self.publishers = {"current": probe.publisher("goal_current", JointState),
+                           "effort": probe.publisher("goal_effort", JointState)}
+        self.states = probe.collect("joint_states", JointState, depth=1000, callback=self._on_state)
+        self.diagnostics = probe.collect("diagnostics", DiagnosticArray)
+        self.clock = probe.collect("clock", Clock)
+
+    def _on_state(self, msg):
+        if self.answer is not None:
+            reply = self.answer(msg)
+            if reply is not None:
+                kind, values = reply
+                self.send(kind, values, msg.header.stamp)
+
+    def send(self, kind, values, stamp, names=None):
+        msg = joint_state(NAMES if names is None else names, stamp, effort=np.asarray(values, float))
+        self.publishers[kind].publish(msg)
+
+    def send_raw(self, kind, msg):
+        self.publishers[kind].publish(msg)
+
+    def wait_ready(self, timeout=30.0):
+        assert self.probe.wait_until(lambda: len(self.states) > 0, timeout), "no joint_states from the driver"
+        for pub in self.publishers.values():
+            assert self.probe.wait_for_subscribers(pub, timeout=timeout)
+
+    def wait_steps(self, count, timeout=60.0):
+        """Wait until `count` distinct sample stamps were seen; returns the states, one per stamp, in order."""
+        assert self.probe.wait_until(lambda: len(self.unique()) >= count, timeout), \
+            f"only {len(self.unique())} of {count} samples"
+        return self.unique()
+
+    def unique(self):
+        seen, out = set(), []
+        for msg in list(self.states):
+            ns = stamp_to_ns(msg.header.stamp)
+            if ns not in seen:
+                seen.add(ns)
+                out.append(msg)
+        return out
+
+    def latest(self):
+        return self.states[-1]
+
+    def diag(self, wait_for=None, timeout=10.0):
+        """Latest diagnostics as {status name: {key: value}}; optionally wait for a predicate on it."""
+        def parse():
+            if not self.diagnostics:
+                return None
+            return {s.name: {kv.key: kv.value for kv in s.values} | {"_level": _level(s.level), "_message": s.message}
+                    for s in self.diagnostics[-1].status}
+        if wait_for is not None:
+            ok = self.probe.wait_until(lambda: parse() is not None and wait_for(parse()), timeout)
+            assert ok, f"diagnostics never satisfied the condition; last: {parse()}"
+        return parse()
+
+    def call(self, srv_type, name, request, timeout=10.0):
+        client = self.probe.node.create_client(srv_type, name)
+        assert client.wait_for_service(timeout_sec=timeout), f"service {name} not available"
+        future = client.call_async(request)
+        assert self.probe.wait_until(future.done, timeout), f"service {name} did not answer"
+        return future.result()
+
+
+def _level(level):
+    """DiagnosticStatus.level (a byte in rclpy) as an int: 0 OK, 1 WARN, 2 ERROR."""
+    return level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+
+
+def positions(states):
+    return np.array([m.position for m in states])
+
+
+def efforts(states):
+    return np.array([m.effort for m in states])
+
+
+def stamps(states):
+    return np.array([stamp_to_ns(m.header.stamp) for m in states])
+
+
+@pytest.fixture
+def driver(launch, probe):
+    """start(answer=None, **params) -> (Proc, Bus): an omx_driver process and the probe's bus view."""
+    def start(answer=None, **kw):
+        proc = launch("omx_driver", *params(**kw))
+        bus = Bus(probe, answer)
+        bus.wait_ready()
+        return proc, bus
+    return start
+
+
+# ------------------------------------------------------------------------------------- dynamics
+def test_holding_with_goal_effort_gravity_drifts_at_most_1e_4_rad_in_2_s(driver):
+    proc, bus = driver(lambda m: ("effort", ROBOT.gravity(np.array(m.position))), mode="lockstep",
+                       rate=1000.0, command_timeout=0.5, initial_positions=Q_START)
+    states = bus.wait_steps(2001)[:2001]
+    q = positions(states)
+    assert stamps(states)[-1] - stamps(states)[0] == 2_000_000_000
+    assert np.max(np.abs(q - np.array(Q_START))) <= 1e-4
+    assert proc.running
+
+
+def test_free_fall_matches_pinocchio_aba_rk4_within_1e_4_rad(driver):
+    from test_plant import pinocchio_free_fall
+    proc, bus = driver(lambda m: ("current", np.zeros(4)), mode="lockstep", rate=1000.0, command_timeout=0.5,
+                       initial_positions=Q_START)
+    states = bus.wait_steps(501)[:501]
+    t_ref, q_ref = pinocchio_free_fall(Q_START, 0.5)
+    inside = np.all((q_ref >= ROBOT.lower) & (q_ref <= ROBOT.upper), axis=1)
+    t_end = t_ref[np.argmin(inside) - 1] if not inside.all() else 0.5     # until a joint reaches a limit
+    t = stamps(states) * 1e-9
+    use = t <= t_end + 1e-12
+    k = np.rint(t[use] / 1e-4).astype(int)
+    error = np.max(np.abs(positions(states)[use] - q_ref[k]))
+    assert use.sum() >= 50 and error <= 1e-4
+    assert np.max(np.abs(positions(states)[use][-1] - Q_START)) > 0.05
+
+
+def test_joint_limit_stop_never_more_than_0_01_rad_past_the_limit(driver):
+    # joint2 falls backwards from -1.4 onto its -1.5 stop with zero current
+    proc, bus = driver(lambda m: ("current", np.zeros(4)), mode="lockstep", rate=500.0, command_timeout=0.5,
+                       initial_positions=[0.0, -1.4, 0.0, 0.0])
+    q = positions(bus.wait_steps(501)[:501])
+    assert np.min(q - ROBOT.lower) >= -0.01 and np.min(ROBOT.upper - q) >= -0.01
+    assert q[-1, 1] == pytest.approx(-1.5, abs=1e-6)           # resting on the stop
+
+
+def test_lockstep_runs_are_deterministic(launch, probe):
+    """Two identical lockstep runs with the same (deterministic) answering law: identical joint_states."""
+    def law(m):
+        q, dq = np.array(m.position), np.array(m.velocity)
+        return "effort", ROBOT.gravity(q) + 2.0 * (np.array([0.3, -0.2, 0.4, 0.1]) - q) - 0.05 * dq
+    runs = []
+    for _ in range(2):
+        proc = launch("omx_driver", *params(mode="lockstep", rate=1000.0, command_timeout=1.0))
+        bus = Bus(probe, law)
+        bus.wait_ready()
+        states = bus.wait_steps(400)[:400]
+        runs.append((stamps(states), positions(states), np.array([m.velocity for m in states]), efforts(states)))
+        assert proc.stop() == 0
+        bus.answer = None
+    for a, b in zip(runs[0], runs[1]):
+        np.testing.assert_array_equal(a, b)
+    assert np.max(np.abs(runs[0][1][-1])) > 0.05                 # the law moved the arm
+
+
+def test_lockstep_publishes_clock_equal_to_the_sample_stamps(driver):
+    proc, bus = driver(lambda m: ("current", np.zeros(4)), mode="lockstep", rate=250.0, command_timeout=0.5)
+    bus.wait_steps(50)
+    assert bus.probe.wait_until(lambda: len(bus.clock) >= 50)
+    clock_ns = {stamp_to_ns(c.clock) for c in list(bus.clock)}
+    state_ns = stamps(bus.unique()[:50])
+    assert set(state_ns) <= clock_ns
+    assert np.all(np.diff(state_ns) == 4_000_000)
+
+
+def test_lockstep_does_not_advance_before_the_first_valid_command(driver):
+    proc, bus = driver(None, mode="lockstep", rate=1000.0, command_timeout=0.05)
+    time.sleep(0.5)                                              # ~10 timeouts without any command
+    assert {stamp_to_ns(m.header.stamp) for m in bus.states} == {0}
+    assert len(bus.states) >= 3                                  # state republished while waiting
+    bus.send("current", np.zeros(4), bus.latest().header.stamp)
+    assert bus.probe.wait_until(lambda: stamp_to_ns(bus.latest().header.stamp) > 0, 5.0)
+
+
+def test_lockstep_late_command_leaves_the_last_valid_one_in_force(driver):
+    proc, bus = driver(None, mode="lockstep", rate=1000.0, command_timeout=0.05)
+    goal = np.array([0.4, 0.0, 0.0, 0.0])
+    bus.send("current", goal, bus.latest().header.stamp)
+    assert bus.probe.wait_until(lambda: len(bus.unique()) >= 4, 5.0)   # 1 answered + timeouts (ZOH)
+    last = bus.unique()[-1]
+    assert last.effort[0] == pytest.approx(KT * 0.4, rel=1e-9)
+    bus.send("current", np.zeros(4), states_stamp(0))            # answers t = 0, long gone: late
+    d = bus.diag(lambda d: int(d["omx_driver: bus"].get("rejected: stale stamp", 0)) >= 1)
+    assert bus.latest().effort[0] == pytest.approx(KT * 0.4, rel=1e-9)
+    assert int(d["omx_driver: bus"]["command_timeouts"]) >= 2
+
+
+def states_stamp(ns):
+    from omx_control.nodes.runtime import ns_to_stamp
+    return ns_to_stamp(ns)
+
+
+# ------------------------------------------------------------------------------------ servo model
+def test_goal_current_clamped_to_the_current_limit(driver):
+    proc, bus = driver(lambda m: ("current", [10.0, -10.0, 0.0, 0.0]), mode="lockstep", rate=1000.0,
+                       command_timeout=0.5, diagnostics_rate=20.0)
+    states = bus.wait_steps(5)
+    assert states[-1].effort[0] == pytest.approx(KT * LIMIT_A, rel=1e-12)     # 5.712 N·m
+    assert states[-1].effort[1] == pytest.approx(-KT * LIMIT_A, rel=1e-12)
+    d = bus.diag(lambda d: d["omx_driver: joint1"]["goal_current_raw"] == "1193")
+    assert float(d["omx_driver: joint1"]["goal_current_a"]) == pytest.approx(3.20917, abs=1e-5)
+    assert d["omx_driver: joint2"]["goal_current_raw"] == "-1193"
+
+
+def test_quantize_rounds_goal_current_to_2_69_ma_and_reports_at_servo_resolution(driver):
+    proc, bus = driver(lambda m: ("current", [1.0, 0.0, 0.0, 0.0]), mode="lockstep", rate=1000.0,
+                       command_timeout=0.5, quantize=True, initial_positions=[0.1, 0.0, 0.0, 0.0])
+    states = bus.wait_steps(20)
+    assert states[-1].effort[0] == pytest.approx(KT * 372 * LSB, rel=1e-12)   # 1.000 A -> 372 LSB
+    step = 2 * math.pi / 4096
+    q = positions(states)
+    np.testing.assert_allclose(q / step, np.rint(q / step), atol=1e-9)
+    vstep = 0.229 * 2 * math.pi / 60
+    dq = np.array([m.velocity for m in states])
+    np.testing.assert_allclose(dq / vstep, np.rint(dq / vstep), atol=1e-9)
+    assert states[0].position[0] == pytest.approx(round(0.1 / step) * step, abs=1e-12)
+
+
+def test_goal_effort_converted_to_current_with_the_torque_constant(driver):
+    proc, bus = driver(lambda m: ("effort", [1.0, 0.0, 0.0, 0.0]), mode="lockstep", rate=1000.0,
+                       command_timeout=0.5, torque_constant=2.0, diagnostics_rate=20.0)
+    states = bus.wait_steps(5)
+    assert states[-1].effort[0] == pytest.approx(1.0, rel=1e-12)             # k_t × (1.0 / k_t)
+    d = bus.diag(lambda d: float(d["omx_driver: joint1"]["goal_current_a"]) != 0.0)
+    assert float(d["omx_driver: joint1"]["goal_current_a"]) == pytest.approx(0.5, rel=1e-12)
+    assert d["omx_driver: joint1"]["goal_current_raw"] == str(round(0.5 / LSB))   # 186
+
+
+def test_bus_watchdog_trips_within_one_period_of_its_window(driver):
+    """bus_watchdog 5 = 100 ms: answered for 50 samples, then silent -> goal 0 at t_last + 100 ms (+1 period)."""
+    answered = []
+
+    def answer(m):
+        if len(answered) < 50:
+            answered.append(stamp_to_ns(m.header.stamp))
+            return "current", [0.2, 0.0, 0.0, 0.0]
+        return None
+    rate = 500.0
+    proc, bus = driver(answer, mode="lockstep", rate=rate, command_timeout=0.004, bus_watchdog=5,
+                       diagnostics_rate=20.0)
+    assert bus.probe.wait_until(lambda: len(bus.unique()) >= 120, 20.0)
+    states = bus.unique()
+    t, e = stamps(states), efforts(states)[:, 0]
+    t_last = answered[-1]                                        # the last accepted write
+    trip = t[np.argmax((t > t_last) & (e == 0.0))]
+    assert t_last + 100_000_000 <= trip <= t_last + 100_000_000 + int(1e9 / rate)
+    before = e[(t > t_last) & (t < t_last + 100_000_000)]
+    assert before.size == 49 and before == pytest.approx(np.full(before.size, KT * 0.2))   # ZOH until then
+    d = bus.diag(lambda d: d["omx_driver: joint1"]["bus_watchdog"] == "-1")
+    assert d["omx_driver: joint1"]["_level"] == 1                                      # WARN
+    # refused until re-armed
+    bus.send("current", [0.2, 0.0, 0.0, 0.0], bus.latest().header.stamp)
+    bus.diag(lambda d: int(d["omx_driver: bus"].get("rejected: refused by bus watchdog", 0)) >= 1)
+    assert bus.latest().effort[0] == 0.0
+    response = bus.call(SetBool, "/omx_driver/torque_enable", SetBool.Request(data=True))
+    assert response.success and "re-armed" in response.message
+    bus.diag(lambda d: d["omx_driver: joint1"]["bus_watchdog"] == "5")
+    bus.answer = lambda m: ("current", [0.2, 0.0, 0.0, 0.0])
+    bus.send("current", [0.2, 0.0, 0.0, 0.0], bus.latest().header.stamp)
+    assert bus.probe.wait_until(lambda: bus.latest().effort[0] == pytest.approx(KT * 0.2), 5.0)
+
+
+def test_overload_sets_hardware_error_bit_5_and_turns_the_torque_off(driver):
+    # held at a (low) Current Limit of 0.05 A for overload_time = 0.2 s
+    proc, bus = driver(lambda m: ("current", [1.0, 0.0, 0.0, 0.0]), mode="lockstep", rate=500.0,
+                       command_timeout=0.5, current_limit=0.05, overload_time=0.2, diagnostics_rate=20.0)
+    states = bus.wait_steps(150)
+    t, e = stamps(states), efforts(states)[:, 0]
+    off = t[1:][np.argmax(e[1:] == 0.0)]                        # first zero after the first command
+    assert e[0] == 0.0 and e[1] == pytest.approx(KT * 0.05)
+    assert off == 200_000_000                                   # 0.2 s at the limit after the write at t = 0
+    d = bus.diag(lambda d: d["omx_driver: joint1"]["hardware_error_status"] == "32")
+    assert d["omx_driver: joint1"]["_level"] == 2 and "overload" in d["omx_driver: joint1"]["_message"]
+    assert d["omx_driver: joint2"]["hardware_error_status"] == "0"
+    response = bus.call(SetBool, "/omx_driver/torque_enable", SetBool.Request(data=True))
+    assert not response.success and "reboot" in response.message
+
+
+def test_reboot_clears_the_overload_and_restores_torque(driver):
+    holding = {"goal": [1.0, 0.0, 0.0, 0.0]}
+    proc, bus = driver(lambda m: ("current", holding["goal"]), mode="lockstep", rate=500.0, command_timeout=0.5,
+                       current_limit=0.05, overload_time=0.05, diagnostics_rate=20.0)
+    bus.diag(lambda d: d["omx_driver: joint1"]["hardware_error_status"] == "32")
+    holding["goal"] = [0.02, 0.0, 0.0, 0.0]                      # below the limit from now on
+    response = bus.call(Trigger, "/omx_driver/reboot", Trigger.Request())
+    assert response.success and "0x20" in response.message
+    bus.diag(lambda d: d["omx_driver: joint1"]["hardware_error_status"] == "0"
+             and d["omx_driver: joint1"]["torque_enable"] == "True")
+    assert bus.probe.wait_until(lambda: bus.latest().effort[0] == pytest.approx(KT * 0.02), 5.0)
+
+
+def test_dc_motor_current_step_settles_with_the_circuit_time_constant(driver, tmp_path):
+    """Seed 001 eqs. (1), (33): I(t) = β I*/(R_a+β) (1 − e^{−t/τ}), τ = L/(R_a+β). A servo YAML with a slow
+    circuit (L = 50 mH, β = 5 Ω -> τ = 4.89 ms) and negligible back-EMF makes τ visible at 1 kHz."""
+    spec = yaml.safe_load(config_path("servos", "xm430_w350.yaml").read_text())
+    spec["dc_motor"].update(inductance_h=0.05, current_loop_gain_ohm=5.0, back_emf_v_s_per_rad=1e-4,
+                            saturate_voltage=False)
+    path = tmp_path / "slow_servo.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    r, ind, beta = spec["dc_motor"]["resistance_ohm"], 0.05, 5.0
+    tau = ind / (r + beta)
+    goal = 0.1
+    proc, bus = driver(lambda m: ("current", [goal, 0.0, 0.0, 0.0]), mode="lockstep", rate=1000.0,
+                       command_timeout=0.5, motor_model="dc_motor", servo_config=str(path))
+    states = bus.wait_steps(40)[:40]
+    t = stamps(states) * 1e-9
+    current = efforts(states)[:, 0] / KT
+    i_ss = beta * goal / (r + beta)
+    assert current[0] == 0.0 and current[-1] == pytest.approx(i_ss, rel=1e-3)
+    use = (t > 0) & (t <= 4 * tau)
+    fit = -1.0 / np.polyfit(t[use], np.log(1.0 - current[use] / i_ss), 1)[0]
+    assert fit == pytest.approx(tau, rel=0.05)
+
+
+# ------------------------------------------------------------------------------------- bad input
+def _bad_input_case(bus, kind, msg, reason):
+    """Valid command first, then the bad one answering the pending state: rejected, counted, warned, and the
+    valid command stays in force (the state after the timeout still carries its torque)."""
+    bus.send("current", [0.3, 0.0, 0.0, 0.0], bus.latest().header.stamp)
+    assert bus.probe.wait_until(lambda: bus.latest().effort[0] == pytest.approx(KT * 0.3), 5.0)
+    before = len(bus.unique())
+    msg.header.stamp = bus.latest().header.stamp
+    bus.send_raw(kind, msg)
+    d = bus.diag(lambda d: int(d["omx_driver: bus"].get(f"rejected: {reason}", 0)) >= 1)
+    assert bus.probe.wait_until(lambda: len(bus.unique()) > before, 5.0)      # advanced by the timeout
+    assert bus.latest().effort[0] == pytest.approx(KT * 0.3)                   # last valid in force
+    return d
+
+
+def _js(names, effort):
+    msg = JointState()
+    msg.name = list(names)
+    msg.effort = [float(v) for v in effort]
+    return msg
+
+
+BAD_INPUTS = {
+    "nan": ("current", _js(NAMES, [math.nan, 0, 0, 0]), "NaN or inf value"),
+    "inf": ("effort", _js(NAMES, [0, math.inf, 0, 0]), "NaN or inf value"),
+    "unknown_name": ("current", _js(["joint1", "joint2", "joint3", "wrist"], [0, 0, 0, 0]), "unknown joint name"),
+    "missing_name": ("current", _js(["joint1", "joint2", "joint3"], [0, 0, 0]), "missing joint name"),
+    "duplicate_name": ("effort", _js(["joint1", "joint1", "joint3", "joint4"], [0, 0, 0, 0]),
+                       "duplicate joint name"),
+    "length_mismatch": ("current", _js(NAMES, [0, 0, 0]), "length mismatch"),
+    "empty": ("current", _js([], []), "empty message"),
+    "absurd_magnitude": ("current", _js(NAMES, [1e6, 0, 0, 0]), "absurd magnitude"),
+}
+
+
+@pytest.fixture
+def lockstep_bus(driver):
+    proc, bus = driver(None, mode="lockstep", rate=1000.0, command_timeout=0.2, diagnostics_rate=20.0)
+    yield proc, bus
+    assert proc.running                                          # never crashed on input
+
+
+@pytest.mark.parametrize("case", sorted(BAD_INPUTS))
+def test_bad_command_rejected_counted_and_warned(lockstep_bus, case):
+    proc, bus = lockstep_bus
+    kind, msg, reason = BAD_INPUTS[case]
+    d = _bad_input_case(bus, kind, msg, reason)
+    assert int(d["omx_driver: bus"]["rejected_commands"]) >= 1
+    assert bus.probe.wait_until(lambda: reason in proc.stderr, 5.0), proc.stderr       # throttled warning
+
+
+# ------------------------------------------------------------------------------------- the process
+@pytest.mark.parametrize("bad, message", [
+    ({"rate": -5.0}, "rate"),
+    ({"robot": "no_such_robot"}, "unknown robot"),
+    ({"initial_positions": [0.0, 1.0]}, "initial_positions"),
+    ({"mode": "fast"}, "mode"),
+    ({"motor_model": "stepper"}, "motor_model"),
+    ({"bus_watchdog": 200}, "bus_watchdog"),
+])
+def test_bad_parameter_exits_2_with_one_error_line(launch, bad, message):
+    proc = launch("omx_driver", *params(**bad))
+    assert proc.wait(30) == 2
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("omx_driver: error:") and message in lines[0], proc.stderr
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_cleanly_with_exit_0(driver, sig):
+    proc, bus = driver(None, mode="realtime", rate=200.0)
+    assert proc.stop(sig=sig) == 0
+    assert "Traceback" not in proc.stderr
+
+
+def test_realtime_mode_publishes_at_the_rate_and_reports_timing(driver):
+    proc, bus = driver(None, mode="realtime", rate=200.0, diagnostics_rate=10.0)
+    time.sleep(1.0)
+    states = bus.unique()
+    t = stamps(states)
+    assert len(states) >= 100
+    assert np.all(np.diff(t) % 5_000_000 == 0)                   # samples on the 5 ms grid
+    d = bus.diag(lambda d: "missed_periods" in d["omx_driver: bus"])
+    bus_status = d["omx_driver: bus"]
+    assert float(bus_status["missed_fraction"]) < 0.5 and float(bus_status["jitter_p99_s"]) >= 0.0
