@@ -1,6 +1,6 @@
 """DYNAMIXEL XM430-W350-T in current-control mode (Operating Mode 0), vectorised over joints.
 
-Pure numpy (no ROS). Every array of servo state has shape `shape` = (n,) for one arm or (B, n) for a batch
+Pure numpy + one numba element loop (no ROS). Every array of servo state has shape `shape` = (n,) for one arm or (B, n) for a batch
 of B independent arms (the GA tuner). SI units inside (A, N·m, rad, rad/s, s); the control table's raw
 units (2.69 mA, 4096 pulse/rev, 0.229 rpm, 20 ms) appear only in `RawUnits`, the one place they are
 converted.
@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numba as nb
 import numpy as np
 import yaml
 
@@ -280,56 +281,79 @@ def dc_current_step(current_a, goal_current_a, velocity_rad_s, dt_s, resistance_
     damping the plant applies inside its RK4 stages (the electrical state settles in microseconds, so within
     a substep I follows q̇ along that slope).
     """
-    i0 = np.asarray(current_a, dtype=float)
-    goal, dq = np.broadcast_arrays(np.asarray(goal_current_a, float), np.asarray(velocity_rad_s, float))
-    r, ind, kb, beta = resistance_ohm, inductance_h, back_emf_v_s_per_rad, loop_gain_ohm
-    emf = kb * dq
-    a_lin = (r + beta) / ind
-    i_lin = (beta * goal - emf) / (r + beta)
-    if supply_voltage_v is None:
-        e = np.exp(-a_lin * dt_s)
-        i_end = i_lin + (i0 - i_lin) * e
-        i_mean = i_lin + (i0 - i_lin) * (-np.expm1(-a_lin * dt_s)) / (a_lin * dt_s)
-        if return_slope:
-            return i_end, i_mean, np.broadcast_to(-kb / (r + beta), np.shape(i_end))
-        return i_end, i_mean
-    v = supply_voltage_v
-    lo = goal - v / beta          # below lo the loop asks for more than +V: u = +V
-    hi = goal + v / beta          # above hi: u = -V
-    a_sat = r / ind
-    i_pos = (v - emf) / r         # equilibrium of the u = +V piece
-    i_neg = (-v - emf) / r
-    shape = np.broadcast_shapes(i0.shape, np.shape(i_lin), np.shape(lo), np.shape(a_sat), np.shape(i_pos))
-    i_eq = np.broadcast_to(np.where(i_lin < lo, i_pos, np.where(i_lin > hi, i_neg, i_lin)), shape)
-    i = np.broadcast_to(i0, shape).copy()
-    remaining = np.full(shape, float(dt_s))
-    charge = np.zeros(shape)
-    lo, hi, a_lin, i_lin, a_sat, i_pos, i_neg = (np.broadcast_to(x, shape)
-                                                 for x in (lo, hi, a_lin, i_lin, a_sat, i_pos, i_neg))
-    for _ in range(3):
-        # region of the current piece; on a boundary, the side towards the equilibrium
-        pos = (i < lo) | ((i == lo) & (i_eq < lo))
-        neg = (i > hi) | ((i == hi) & (i_eq > hi))
-        rate = np.where(pos | neg, a_sat, a_lin)
-        target = np.where(pos, i_pos, np.where(neg, i_neg, i_lin))
-        # boundary met on the way to this piece's target (if any)
-        up_to = np.where(pos, np.where(target > lo, lo, np.nan),
-                         np.where(neg, np.where(target < hi, hi, np.nan),
-                                  np.where(target > hi, hi, np.where(target < lo, lo, np.nan))))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            t_cross = np.log((i - target) / (up_to - target)) / rate
-        crosses = np.isfinite(t_cross) & (t_cross < remaining)
-        tau = np.where(crosses, np.maximum(t_cross, 0.0), remaining)
-        decay = -np.expm1(-rate * tau)
-        charge += target * tau + (i - target) * decay / rate
-        i = np.where(crosses, up_to, target + (i - target) * (1.0 - decay))
-        remaining = remaining - tau
-        if not np.any(crosses):
-            break
-    if return_slope:
-        saturated = (i < lo) | (i > hi) | ((i == lo) & (i_eq < lo)) | ((i == hi) & (i_eq > hi))
-        return i, charge / dt_s, np.where(saturated, -kb / r, -kb / (r + beta))
-    return i, charge / dt_s
+    i0, goal, dq, r, ind, kb, beta = np.broadcast_arrays(
+        *(np.asarray(x, dtype=float) for x in (current_a, goal_current_a, velocity_rad_s, resistance_ohm,
+                                                inductance_h, back_emf_v_s_per_rad, loop_gain_ohm)))
+    shape = i0.shape
+    saturate = supply_voltage_v is not None
+    v = np.broadcast_to(np.asarray(supply_voltage_v if saturate else 0.0, dtype=float), shape)
+    flat = [np.ascontiguousarray(x, dtype=float).reshape(-1) for x in (i0, goal, dq, r, ind, kb, beta, v)]
+    i_end, i_mean, slope = (np.empty(flat[0].size) for _ in range(3))
+    _dc_step_kernel(*flat, float(dt_s), saturate, i_end, i_mean, slope)
+    i_end, i_mean, slope = i_end.reshape(shape), i_mean.reshape(shape), slope.reshape(shape)
+    return (i_end, i_mean, slope) if return_slope else (i_end, i_mean)
+
+
+@nb.njit(cache=True, nogil=True)
+def _dc_step_kernel(i0, goal, dq, r, ind, kb, beta, v, dt, saturate, i_end, i_mean, slope):
+    """Element loop of `dc_current_step` (flat arrays): exact exponential pieces, at most three."""
+    for k in range(i0.size):
+        emf = kb[k] * dq[k]
+        rb = r[k] + beta[k]
+        a_lin = rb / ind[k]
+        i_lin = (beta[k] * goal[k] - emf) / rb
+        i = i0[k]
+        if not saturate:
+            i_end[k] = i_lin + (i - i_lin) * math.exp(-a_lin * dt)
+            i_mean[k] = i_lin + (i - i_lin) * (-math.expm1(-a_lin * dt)) / (a_lin * dt)
+            slope[k] = -kb[k] / rb
+            continue
+        lo = goal[k] - v[k] / beta[k]       # below lo the loop asks for more than +V: u = +V
+        hi = goal[k] + v[k] / beta[k]       # above hi: u = -V
+        a_sat = r[k] / ind[k]
+        i_pos = (v[k] - emf) / r[k]         # equilibrium of the u = +V piece
+        i_neg = (-v[k] - emf) / r[k]
+        i_eq = i_pos if i_lin < lo else (i_neg if i_lin > hi else i_lin)
+        remaining = dt
+        charge = 0.0
+        for _piece in range(3):
+            # the piece I is on; on a boundary, the side towards the equilibrium
+            pos = i < lo or (i == lo and i_eq < lo)
+            neg = i > hi or (i == hi and i_eq > hi)
+            has_bound = False
+            bound = 0.0
+            if pos:
+                rate, target = a_sat, i_pos
+                if target > lo:
+                    has_bound, bound = True, lo
+            elif neg:
+                rate, target = a_sat, i_neg
+                if target < hi:
+                    has_bound, bound = True, hi
+            else:
+                rate, target = a_lin, i_lin
+                if target > hi:
+                    has_bound, bound = True, hi
+                elif target < lo:
+                    has_bound, bound = True, lo
+            cross = False
+            tau = remaining
+            if has_bound:
+                ratio = (i - target) / (bound - target)
+                if ratio >= 1.0:
+                    t_cross = math.log(ratio) / rate
+                    if t_cross < remaining:
+                        cross, tau = True, t_cross
+            decay = -math.expm1(-rate * tau)
+            charge += target * tau + (i - target) * decay / rate
+            i = bound if cross else target + (i - target) * (1.0 - decay)
+            remaining -= tau
+            if not cross:
+                break
+        i_end[k] = i
+        i_mean[k] = charge / dt
+        saturated = i < lo or i > hi or (i == lo and i_eq < lo) or (i == hi and i_eq > hi)
+        slope[k] = -kb[k] / (r[k] if saturated else rb)
 
 
 # ---------------------------------------------------------------------------------------------- the servos
