@@ -8,7 +8,8 @@
   (or any path / ``sys.executable``), stdout/stderr to files under tmp_path, own session; every
   process still running at teardown gets SIGINT, then SIGKILL to its process group.
 - ``probe``: an in-process rclpy node in its own Context, spun by a background thread:
-  ``publisher``, ``collect``, ``wait_until``, ``wait_for_subscribers``, ``wait_for_publishers``.
+  ``publisher``, ``collect``, ``subscribe``, ``wait_until``, ``retry_until``,
+  ``wait_for_subscribers``, ``wait_for_publishers``.
 """
 from __future__ import annotations
 
@@ -222,6 +223,21 @@ class Probe:
             if time.monotonic() >= deadline:
                 return False
             time.sleep(interval)
+
+    def retry_until(self, action: Callable[[], None], predicate: Callable[[], bool],
+                    timeout: float = 10.0, period: float = 0.2) -> bool:
+        """Call ``action`` (e.g. publish a ping) every ``period`` s until ``predicate`` holds.
+
+        Discovery is not symmetric: our side can see a match before the other side's publisher has
+        matched our subscription, so a first message can be lost; repeating it is the robust way
+        to know a round trip works before measuring one.
+        """
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            action()
+            if self.wait_until(predicate, min(period, max(0.0, deadline - time.monotonic()))):
+                return True
+        return predicate()
 
     def wait_for_subscribers(self, publisher: Any, count: int = 1, timeout: float = 10.0) -> bool:
         """True once ``publisher`` is matched by >= ``count`` subscriptions."""

@@ -25,6 +25,15 @@ def start_sample(launch, *params: str):
     return launch(*args)
 
 
+def echo_ready(probe, proc, ping, pongs) -> None:
+    """Wait until the sample node answers (retrying a ping), then forget the warm-up answers."""
+    assert probe.wait_for_subscribers(ping, 1, timeout=20), proc.stderr
+    warm = runtime.joint_state(["a", "b"], 0, position=[0.0, 0.0])
+    assert probe.retry_until(lambda: ping.publish(warm), lambda: len(pongs) >= 1, timeout=20), proc.stderr
+    time.sleep(0.1)
+    pongs.clear()
+
+
 def assert_clean(stderr: str) -> None:
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
 
@@ -48,19 +57,21 @@ def test_sigterm_while_spinning_exits_0_without_output_on_stderr(launch):
 
 def test_sigint_during_node_init_exits_0_without_traceback(launch):
     proc = start_sample(launch, "init_delay:=5.0")
-    # the node is sleeping in __init__ for 5 s: interrupt well inside that window
-    time.sleep(2.0)
+    # the node sleeps 5 s in __init__: interrupt inside that window
+    assert proc.wait_for_output("sample_node: initialising", timeout=20)
+    time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
     assert proc.wait(10) == 0
     assert_clean(proc.stderr)
     assert "ready" not in proc.stdout
 
 
-@pytest.mark.parametrize("delay_s", [0.12, 0.2, 0.35])
+@pytest.mark.parametrize("delay_s", [0.0, 0.05, 0.1, 0.2])
 def test_sigint_during_imports_and_rclpy_init_exits_0_without_traceback(launch, delay_s):
     # Python's own start-up (~50 ms here) is before any package code can run and is not covered;
-    # from `import omx_control.nodes` on (rclpy/numpy imports, rclpy.init, factory) it is.
+    # from `import omx_control.nodes` on (rclpy/numpy imports ~0.25 s, rclpy.init, factory) it is.
     proc = start_sample(launch)
+    assert proc.wait_for_output("sample_node: covered", timeout=20)
     time.sleep(delay_s)
     proc.send_signal(signal.SIGINT)
     code = proc.wait(10)
@@ -136,14 +147,25 @@ def test_session_domain_is_random_in_1_101_localhost_and_inherited_by_children(l
     assert proc.stdout.split() == [str(ros_domain), "LOCALHOST", "False"]
 
 
+def test_params_file_with_integers_for_doubles_is_accepted(launch, probe, tmp_path):
+    params = tmp_path / "sample.yaml"
+    params.write_text("sample_node:\n  ros__parameters:\n    gain: 3\n    offsets: [1, 2]\n")
+    proc = launch(sys.executable, SAMPLE, "--ros-args", "--params-file", str(params))
+    pongs = probe.collect("pong", JointState)
+    ping = probe.publisher("ping", JointState)
+    echo_ready(probe, proc, ping, pongs)
+    ping.publish(runtime.joint_state(["a", "b"], 5, position=[1.0, -1.0]))
+    assert probe.wait_until(lambda: len(pongs) >= 1, timeout=10), proc.stderr
+    np.testing.assert_allclose(pongs[0].position, [3.0, -3.0])
+    assert proc.stop() == 0 and proc.stderr.strip() == ""
+
+
 # --------------------------------------------------------------------------- round trip
 def test_probe_round_trip_echoes_position_times_gain_with_same_stamp(launch, probe):
     proc = start_sample(launch, "gain:=2.5")
     pongs = probe.collect("pong", JointState)
     ping = probe.publisher("ping", JointState)
-    assert probe.wait_for_subscribers(ping, 1, timeout=20), proc.stderr
-    assert probe.wait_for_publishers("pong", 1, timeout=20)
-    time.sleep(0.2)  # let the pong subscription match too (reliable: nothing lost afterwards)
+    echo_ready(probe, proc, ping, pongs)
     for k in range(10):
         ping.publish(runtime.joint_state(["a", "b"], 1_000_000_000 + k, position=[0.1 * k, -1.0]))
     assert probe.wait_until(lambda: len(pongs) >= 10, timeout=10), (len(pongs), proc.stderr)
@@ -158,8 +180,9 @@ def test_sigint_during_a_slow_callback_stops_cleanly_after_it(launch, probe):
     proc = start_sample(launch, "ping_delay:=1.0")
     ping = probe.publisher("ping", JointState)
     assert probe.wait_for_subscribers(ping, 1, timeout=20)
-    ping.publish(runtime.joint_state(["a", "b"], 1, position=[0.0, 0.0]))
-    assert proc.wait_for_output("sample_node: ping received", timeout=10)
+    msg = runtime.joint_state(["a", "b"], 1, position=[0.0, 0.0])
+    assert probe.retry_until(lambda: ping.publish(msg), lambda: "ping received" in proc.stdout,
+                             timeout=10, period=0.5)
     t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
     assert proc.wait(10) == 0
@@ -171,8 +194,9 @@ def test_third_sigint_ends_a_stuck_callback_with_130_and_no_traceback(launch, pr
     proc = start_sample(launch, "ping_delay:=3600")
     ping = probe.publisher("ping", JointState)
     assert probe.wait_for_subscribers(ping, 1, timeout=20)
-    ping.publish(runtime.joint_state(["a", "b"], 1, position=[0.0, 0.0]))
-    assert proc.wait_for_output("sample_node: ping received", timeout=10)
+    msg = runtime.joint_state(["a", "b"], 1, position=[0.0, 0.0])
+    assert probe.retry_until(lambda: ping.publish(msg), lambda: "ping received" in proc.stdout,
+                             timeout=10, period=0.5)
     for _ in range(3):
         proc.send_signal(signal.SIGINT)
         time.sleep(0.05)
@@ -184,7 +208,7 @@ def test_bad_pings_give_one_throttled_warning_per_reason(launch, probe):
     proc = start_sample(launch)
     pongs = probe.collect("pong", JointState)
     ping = probe.publisher("ping", JointState)
-    assert probe.wait_for_subscribers(ping, 1, timeout=20)
+    echo_ready(probe, proc, ping, pongs)
     for k in range(50):
         ping.publish(runtime.joint_state(["a", "zz"], k, position=[0.0, 0.0]))   # unknown name
     ping.publish(runtime.joint_state(["a", "b"], 99, position=[0.0, 0.0]))     # good: marks the end

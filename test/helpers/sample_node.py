@@ -4,7 +4,8 @@
 Echo: every ``ping`` JointState (names must be ``names``) is answered on ``pong`` with
 position × ``gain``, the same names and the same stamp. Bad pings are counted through
 ThrottledWarnings (one stderr line per reason per second). Prints ``sample_node: ready`` on stdout
-once spinning.
+once spinning, ``sample_node: covered`` as soon as the start-up signal handlers are installed
+(before rclpy is imported) and ``sample_node: initialising`` when __init__ starts.
 
 Parameters (all with descriptors):
     gain         double in [0, 10]        multiplier of the echoed positions
@@ -18,9 +19,13 @@ Parameters (all with descriptors):
     exit_spins   int >= 0                 request_exit(exit_code) from on_spin after this many spins
                                           (0: never); prints "sample_node: spins N" then
 """
-from omx_control.nodes import runtime  # first: start-up signal cover (needs the repo on sys.path)
+import omx_control.nodes  # first: start-up signal cover (needs the repo on sys.path)
+print("sample_node: covered", flush=True)   # marker: signals from here on must be quiet
+
 import sys  # noqa: E402
 import time  # noqa: E402
+
+from omx_control.nodes import runtime  # noqa: E402  (rclpy, numpy: ~0.2-0.3 s)
 from omx_control.errors import ConfigError  # noqa: E402
 from omx_control.joint_io import JointInputError, JointOrder  # noqa: E402
 
@@ -35,6 +40,7 @@ class SampleNode(Node):
 
     def __init__(self) -> None:
         super().__init__(self.NODE_NAME)
+        print("sample_node: initialising", flush=True)
         self.gain = runtime.declare(self, "gain", 2.0, "multiplier of echoed positions, 1",
                                     float_range=(0.0, 10.0))
         names = runtime.declare(self, "names", ["a", "b"], "expected joint names")
