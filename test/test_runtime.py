@@ -352,3 +352,26 @@ def test_two_throttled_warnings_with_different_levels_can_both_flush(make_node):
     a.flush()
     b.flush()    # rclpy raises if one call site changes severity: must not happen
     assert a.totals == {"x": 1} and b.totals == {"y": 1}
+
+
+# --------------------------------------------------------------------------- fixtures themselves
+def test_launch_stop_kills_a_process_that_ignores_sigint(launch):
+    proc = launch(sys.executable, "-c", "import signal, time\n"
+                  "signal.signal(signal.SIGINT, signal.SIG_IGN)\nprint('armed', flush=True)\ntime.sleep(60)")
+    assert proc.wait_for_output("armed", timeout=10)
+    t0 = time.monotonic()
+    assert proc.stop(timeout=0.5) == -signal.SIGKILL
+    assert time.monotonic() - t0 < 5.0 and not proc.running
+
+
+def test_two_probes_in_one_test_reach_each_other(probe):
+    from conftest import Probe
+    other = Probe("other")
+    try:
+        got = other.collect("probe_chat", JointState)
+        pub = probe.publisher("probe_chat", JointState)
+        msg = runtime.joint_state(["a"], 42, position=[1.0])
+        assert probe.retry_until(lambda: pub.publish(msg), lambda: len(got) >= 1, timeout=10)
+        assert runtime.stamp_to_ns(got[0].header.stamp) == 42
+    finally:
+        other.close()

@@ -37,6 +37,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pings", type=int, default=2000)
     parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--executor", choices=("events", "single"), default="events",
+                        help="executor of the sample node (run_node's executor=)")
     opts = parser.parse_args()
     domain = _isolate_ros_graph()
     import os
@@ -45,7 +47,7 @@ def main() -> int:
 
     from omx_control.nodes import runtime
 
-    env = dict(os.environ, PYTHONUNBUFFERED="1",
+    env = dict(os.environ, PYTHONUNBUFFERED="1", SAMPLE_NODE_EXECUTOR=opts.executor,
                PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
     probe = Probe("measure")
     ping = probe.publisher("ping", JointState)
@@ -65,6 +67,8 @@ def main() -> int:
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                     start_new_session=True, cwd=str(REPO))
             line = proc.stdout.readline()
+            while line and "ready" not in line:       # start-up markers come first
+                line = proc.stdout.readline()
             ready_s.append(time.perf_counter() - t0)
             assert "ready" in line, (line, proc.stderr.read() if proc.poll() is not None else "")
             ok = probe.wait_for_subscribers(ping, 1, timeout=20)
@@ -92,7 +96,7 @@ def main() -> int:
                   f"SIGINT→exit {exit_s[-1] * 1e3:.0f} ms, code {code}, stderr {len(err)} chars")
     finally:
         probe.close()
-    print(f"domain {domain}; start-up median: ready {statistics.median(ready_s):.3f} s, "
+    print(f"executor {opts.executor}, domain {domain}; start-up median: ready {statistics.median(ready_s):.3f} s, "
           f"discovered {statistics.median(discovered_s):.3f} s; exit median {statistics.median(exit_s) * 1e3:.0f} ms")
     if rtts:
         print(f"round trip over {len(rtts)} pings (ms): median {statistics.median(rtts):.3f}, "

@@ -92,7 +92,9 @@ class SampleNode(Node):
 
 
 def main(args=None) -> int:
-    return runtime.run_node(SampleNode, args)
+    import os
+    # SAMPLE_NODE_EXECUTOR=single|events: which executor run_node spins with (measure_runtime.py)
+    return runtime.run_node(SampleNode, args, executor=os.environ.get("SAMPLE_NODE_EXECUTOR", "events"))
 
 
 if __name__ == "__main__":
