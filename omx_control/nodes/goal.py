@@ -27,6 +27,7 @@ from omx_control.nodes.runtime import joint_state, request_exit
 import numpy as np
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped
+from rclpy.duration import Duration as RclDuration
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
@@ -167,7 +168,7 @@ class GoalCli(Node):
                 if self.args.kind != "trajectory":  # a trajectory stamped 0 starts on arrival
                     self.msg.header.stamp = self.get_clock().now().to_msg()
                 self.pub.publish(self.msg)
-                self.pub.wait_for_all_acked(timeout_sec=1.0)
+                self.pub.wait_for_all_acked(RclDuration(seconds=1.0))
                 self.sent_at = now
                 if not self.args.wait:
                     request_exit(0)

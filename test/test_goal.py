@@ -1,0 +1,105 @@
+"""`omx_goal`: bad input -> exit 2 with one line, timeouts -> 1, settled -> 0, Ctrl-C -> clean."""
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_controller_driver import GAINS, ROBOT, Loop
+
+BIN = Path(sys.executable).parent
+
+
+def omx_goal(*args, timeout=60):
+    return subprocess.run([str(BIN / "omx_goal"), *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_help_lists_the_three_goal_forms():
+    result = omx_goal("--help")
+    assert result.returncode == 0
+    for form in ("omx_goal joint", "omx_goal pose", "omx_goal trajectory", "Exit status"):
+        assert form in result.stdout
+
+
+@pytest.mark.parametrize("args, message", [
+    (("joint", 0.1, 0.2, 0.3), "3 joint angles given, expected 4"),
+    (("joint", 0.0, 0.0, 1.6, 0.0), "joint3 = 1.6 rad outside its limits"),
+    (("joint", 0.0, 0.0, 0.0, "abc"), "invalid float value: 'abc'"),
+    (("pose", 0.6, 0.0, 0.1, 0.0), "target out of reach"),
+    (("trajectory", "1.0:0,0,0"), "3 angles, expected 4"),
+    (("trajectory", "1.0:0,0,0,0", "0.5:0,0,0,0"), "strictly increasing"),
+    (("joint", 0, 0, 0, 0, "--tolerance", "-1"), "--tolerance -1.0: expected > 0"),
+    (("spin", 1), "invalid choice: 'spin'"),
+])
+def test_bad_input_exits_2_with_one_line(args, message):
+    result = omx_goal(*args)
+    assert result.returncode == 2
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("omx_goal: error:") and message in lines[0], \
+        result.stderr
+
+
+def test_no_controller_times_out_with_exit_1():
+    started = time.monotonic()
+    result = omx_goal("joint", 0.1, 0.1, 0.1, 0.1, "--timeout", 1.0)
+    assert result.returncode == 1
+    assert "no controller subscribed to 'goal' within 1 s" in result.stderr
+    assert time.monotonic() - started < 20
+
+
+@pytest.fixture(scope="module")
+def loop(tmp_path_factory):
+    lp = Loop(tmp_path_factory.mktemp("goal_loop"), ("--params-file", GAINS / "paper_ise.yaml"))
+    yield lp
+    assert lp.close() == [0, 0]
+
+
+def test_joint_goal_wait_exits_0_when_settled(loop):
+    result = omx_goal("joint", 0.785, -0.785, -0.785, -0.785, "--wait", "--tolerance", 1e-3,
+                      "--timeout", 30)
+    assert result.returncode == 0, result.stderr
+    assert "settled" in result.stdout
+    _, q, _ = loop.arrays(loop.now() - 0.01)
+    assert np.abs(q[-1] - [0.785, -0.785, -0.785, -0.785]).max() < 1e-3
+
+
+def test_pose_goal_wait_exits_0_within_1mm(loop):
+    target = [0.18, -0.06, 0.12]
+    result = omx_goal("pose", *target, 0.5, "--wait", "--tolerance", 1e-3, "--timeout", 30)
+    assert result.returncode == 0, result.stderr
+    _, q, _ = loop.arrays(loop.now() - 0.01)
+    assert np.linalg.norm(ROBOT.fk(q[-1])[0] - np.array(target)) < 1e-3
+
+
+def test_trajectory_wait_exits_0_at_the_last_point(loop):
+    result = omx_goal("trajectory", "0.5:0.2,0.1,0.1,0.1", "1.0:0.3,-0.2,0.2,0.0", "--wait",
+                      "--timeout", 30)
+    assert result.returncode == 0, result.stderr
+    _, q, _ = loop.arrays(loop.now() - 0.01)
+    assert np.abs(q[-1] - [0.3, -0.2, 0.2, 0.0]).max() < 1e-3
+
+
+def test_wait_times_out_with_exit_1_when_the_arm_cannot_settle(loop):
+    """Plain PD leaves a gravity offset of ~0.02 rad: a 1e-4 rad tolerance is never met."""
+    loop.set(control_law="pd")
+    try:
+        result = omx_goal("joint", 0.2, 0.3, 0.2, -0.5, "--wait", "--tolerance", 1e-4,
+                          "--timeout", 6)
+    finally:
+        loop.set(control_law="pdgc")
+    assert result.returncode == 1
+    assert "not settled within 0.0001 after 6 s" in result.stderr
+
+
+def test_ctrl_c_while_waiting_stops_cleanly(loop):
+    proc = subprocess.Popen([str(BIN / "omx_goal"), "joint", "0.1", "0.1", "0.1", "0.1", "--wait",
+                             "--tolerance", "1e-12", "--timeout", "60"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=20)
+    assert proc.returncode in (0, 130)
+    assert "Traceback" not in err
