@@ -5,6 +5,7 @@ session's isolated ROS domain (conftest) and talk to it with the in-process prob
 """
 from __future__ import annotations
 
+import re
 import signal
 import sys
 import time
@@ -217,8 +218,10 @@ def test_bad_pings_give_one_throttled_warning_per_reason(launch, probe):
     time.sleep(1.2)   # one more flush period: no further line for the same burst
     assert proc.stop() == 0
     lines = [ln for ln in proc.stderr.splitlines() if "unknown joint name" in ln]
-    assert len(lines) == 1, proc.stderr
-    assert "(50 times in the last 1 s)" in lines[0]
+    # one line per flush: the burst is one line unless a 1 s flush boundary fell inside it
+    counts = [int(re.search(r"\((\d+) times? in the last 1 s\)", ln).group(1)) for ln in lines]
+    assert 1 <= len(lines) <= 2 and sum(counts) == 50, proc.stderr
+    assert "position: unknown joint name ('zz' not in ['a', 'b'])" in lines[0]
 
 
 # --------------------------------------------------------------------------- pure helpers
