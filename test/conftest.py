@@ -166,7 +166,7 @@ class Probe:
     reads them and waits with `wait_until`.
     """
 
-    def __init__(self, name: str = "probe") -> None:
+    def __init__(self, name: str = "probe", executor: str = "single") -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -175,7 +175,11 @@ class Probe:
         self.context = Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(f"{name}_{os.getpid()}_{id(self) % 100000}", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        if executor == "events":
+            from rclpy.experimental import EventsExecutor
+            self.executor = EventsExecutor(context=self.context)
+        else:
+            self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name=f"{name}-spin", daemon=True)

@@ -39,6 +39,7 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--executor", choices=("events", "single"), default="events",
                         help="executor of the sample node (run_node's executor=)")
+    parser.add_argument("--probe-executor", choices=("events", "single"), default="single")
     opts = parser.parse_args()
     domain = _isolate_ros_graph()
     import os
@@ -49,7 +50,7 @@ def main() -> int:
 
     env = dict(os.environ, PYTHONUNBUFFERED="1", SAMPLE_NODE_EXECUTOR=opts.executor,
                PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
-    probe = Probe("measure")
+    probe = Probe("measure", executor=opts.probe_executor)
     ping = probe.publisher("ping", JointState)
     arrived = threading.Event()
     t_arrival = [0.0]
@@ -96,7 +97,7 @@ def main() -> int:
                   f"SIGINT→exit {exit_s[-1] * 1e3:.0f} ms, code {code}, stderr {len(err)} chars")
     finally:
         probe.close()
-    print(f"executor {opts.executor}, domain {domain}; start-up median: ready {statistics.median(ready_s):.3f} s, "
+    print(f"executor {opts.executor}, probe {opts.probe_executor}, domain {domain}; start-up median: ready {statistics.median(ready_s):.3f} s, "
           f"discovered {statistics.median(discovered_s):.3f} s; exit median {statistics.median(exit_s) * 1e3:.0f} ms")
     if rtts:
         print(f"round trip over {len(rtts)} pings (ms): median {statistics.median(rtts):.3f}, "
