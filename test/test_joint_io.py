@@ -137,3 +137,13 @@ def test_bad_expected_list_is_a_config_error():
         JointOrder([])
     with pytest.raises(ConfigError):
         JointOrder(["joint1", "joint1"])
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_nan_and_inf_rejected_as_non_finite_also_when_a_limit_is_given(bad):
+    assert reason_of(list(JOINTS), [0.0, 0.0, 0.0, bad], limit=[1.0, 2.0, 3.0, 4.0]) == NON_FINITE
+
+
+def test_limit_given_as_list_accepts_values_inside():
+    out = order_joint_values(list(JOINTS), [0.9, -1.9, 2.9, -3.9], JOINTS, limit=[1.0, 2.0, 3.0, 4.0])
+    np.testing.assert_array_equal(out, [0.9, -1.9, 2.9, -3.9])
