@@ -378,3 +378,20 @@ def test_two_probes_in_one_test_reach_each_other(probe):
         assert runtime.stamp_to_ns(got[0].header.stamp) == 42
     finally:
         other.close()
+
+
+def test_goal_qos_subscription_matches_volatile_and_latched_publishers(probe):
+    from conftest import Probe
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    volatile = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+    other = Probe("goal_sub")
+    try:
+        for i, pub_qos in enumerate((volatile, runtime.LATCHED_QOS)):
+            got = []
+            other.node.create_subscription(JointState, f"goal_qos_{i}", got.append, runtime.GOAL_QOS)
+            pub = probe.node.create_publisher(JointState, f"goal_qos_{i}", pub_qos)
+            msg = runtime.joint_state(["a"], i, position=[0.5])
+            assert probe.retry_until(lambda: pub.publish(msg), lambda: len(got) >= 1, timeout=10), i
+    finally:
+        other.close()

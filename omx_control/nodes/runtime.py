@@ -26,7 +26,8 @@ Contents:
 - `declare`: one call per parameter, with a ParameterDescriptor (description, ranges, read-only).
 - `stamp_to_ns`, `ns_to_stamp`, `joint_state`: message helpers (ns = int nanoseconds).
 - `ThrottledWarnings`: hot-path-free warnings (record a reason, a 1 Hz steady timer logs it).
-- `SENSOR_QOS`, `COMMAND_QOS`, `LATCHED_QOS`.
+- `SENSOR_QOS`, `COMMAND_QOS` (reliable, depth 100), `LATCHED_QOS` (goal publishers),
+  `GOAL_QOS` (goal subscribers: matches volatile and latched publishers).
 
 Signals: importing the `omx_control.nodes` package (so this module too) installs start-up handlers for
 SIGINT/SIGTERM that raise `StartupInterrupt` (a KeyboardInterrupt, so pytest and plain scripts still
@@ -72,7 +73,7 @@ except (ImportError, AttributeError):  # pragma: no cover
     _RCLError = RuntimeError
 
 __all__ = [
-    "COMMAND_QOS", "LATCHED_QOS", "SENSOR_QOS", "StartupInterrupt", "ThrottledWarnings",
+    "COMMAND_QOS", "GOAL_QOS", "LATCHED_QOS", "SENSOR_QOS", "StartupInterrupt", "ThrottledWarnings",
     "declare", "install_startup_handlers", "joint_state", "ns_to_stamp", "request_exit",
     "run_node", "stamp_to_ns", "stop_requested",
 ]
@@ -86,11 +87,20 @@ SENSOR_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
 #: goal_current / goal_effort / reference: same reasoning as SENSOR_QOS (one command per sample).
 COMMAND_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-#: goal / goal_pose / trajectory: the last goal is kept (transient local) so a controller started
-#: after `omx_goal` still receives it. Both publisher and subscriber must use it to get latching.
+#: Publisher side of goal / goal_pose / trajectory (omx_goal): the last goal is kept (transient
+#: local), so a subscriber that also asks for TRANSIENT_LOCAL and joins later still gets it.
+#: Caution: a TRANSIENT_LOCAL *subscription* does not match a VOLATILE publisher (DDS: offered
+#: durability must be >= requested) — ``ros2 topic pub`` and most user code publish volatile, and
+#: would be silently ignored (rclpy only logs "incompatible QoS ... DURABILITY"). Subscribe to
+#: goals with `GOAL_QOS` unless every publisher is known to be latched.
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Subscriber side of goal topics: reliable + volatile matches both volatile and latched
+#: publishers (a goal published before the subscriber existed is then not replayed: publishers
+#: should wait for a subscriber, as omx_goal does with its publisher's subscription count).
+GOAL_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 # --------------------------------------------------------------------------- run_node
