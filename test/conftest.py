@@ -6,13 +6,15 @@
   ~1 s re-exec).
 - ``launch(executable, *args, env=None) -> Proc``: start a console script from the venv's bin/
   (or any path / ``sys.executable``), stdout/stderr to files under tmp_path, own session; every
-  process still running at teardown gets SIGINT, then SIGKILL to its process group.
+  process still running at teardown gets SIGINT, then SIGKILL to its process group; children
+  get SIGTERM if the pytest process dies (PR_SET_PDEATHSIG), and leftovers are killed at exit.
 - ``probe``: an in-process rclpy node in its own Context, spun by a background thread:
   ``publisher``, ``collect``, ``subscribe``, ``wait_until``, ``retry_until``,
   ``wait_for_subscribers``, ``wait_for_publishers``.
 """
 from __future__ import annotations
 
+import atexit
 import os
 import random
 import signal
@@ -51,6 +53,40 @@ def ros_domain() -> int:
 
 
 # --------------------------------------------------------------------------- processes
+def _parent_death_signal() -> Optional[Callable[[], None]]:
+    """A preexec_fn asking Linux to SIGTERM the child when this (pytest) process dies.
+
+    So a pytest run killed by a timeout or SIGKILL leaves no driver spinning on the shared machine.
+    The libc function is looked up here, before fork; the child only makes the one prctl call.
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        import ctypes
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    pr_set_pdeathsig, sigterm = 1, int(signal.SIGTERM)
+
+    def preexec() -> None:
+        prctl(pr_set_pdeathsig, sigterm)
+
+    return preexec
+
+
+_PREEXEC = _parent_death_signal()
+_LIVE: "set[Proc]" = set()
+
+
+def _kill_leftovers() -> None:
+    """atexit: kill the process group of every Proc still alive (e.g. after a KeyboardInterrupt)."""
+    for proc in list(_LIVE):
+        proc.kill()
+
+
+atexit.register(_kill_leftovers)
+
+
 class Proc:
     """A started process: ``.pid``, ``.returncode``, ``.stdout`` / ``.stderr`` (text so far),
     ``.wait(timeout) -> returncode``, ``.stop(timeout=10) -> returncode`` (SIGINT, wait, SIGKILL),
@@ -64,8 +100,10 @@ class Proc:
         self._err = open(self._err_path, "wb")
         self.started = time.monotonic()
         self.popen = subprocess.Popen(argv, stdout=self._out, stderr=self._err, stdin=subprocess.DEVNULL,
-                                      env=env, cwd=str(REPO), start_new_session=True)
+                                      env=env, cwd=str(REPO), start_new_session=True,
+                                      preexec_fn=_PREEXEC)
         self.pid = self.popen.pid
+        _LIVE.add(self)
 
     @property
     def returncode(self) -> Optional[int]:
@@ -115,11 +153,14 @@ class Proc:
         self._kill_group()
         self._out.close()
         self._err.close()
+        _LIVE.discard(self)
         return self.popen.returncode
 
     def kill(self) -> None:
+        """SIGKILL the process group now and reap the process."""
         self._kill_group()
         self.popen.wait()
+        _LIVE.discard(self)
 
     def _kill_group(self) -> None:
         try:

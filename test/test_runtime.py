@@ -395,3 +395,27 @@ def test_goal_qos_subscription_matches_volatile_and_latched_publishers(probe):
             assert probe.retry_until(lambda: pub.publish(msg), lambda: len(got) >= 1, timeout=10), i
     finally:
         other.close()
+
+
+def test_children_of_a_killed_test_process_are_terminated(launch, tmp_path):
+    # a stand-in for a pytest process: starts a child through conftest.Proc, then dies by SIGKILL
+    code = ("import os, signal, sys, pathlib\n"
+            "sys.path.insert(0, 'test')\n"
+            "from conftest import Proc\n"
+            f"work = pathlib.Path({str(tmp_path)!r})\n"
+            "child = Proc([sys.executable, '-c', 'import time; time.sleep(60)'], work, dict(os.environ), 'grandchild')\n"
+            "print(child.pid, flush=True)\n"
+            "os.kill(os.getpid(), signal.SIGKILL)\n")
+    parent = launch(sys.executable, "-c", code)
+    assert parent.wait(20) == -signal.SIGKILL
+    child_pid = int(parent.stdout.split()[0])
+
+    def gone() -> bool:
+        try:
+            with open(f"/proc/{child_pid}/status") as status:
+                return any(line.startswith("State:") and "Z" in line for line in status)
+        except FileNotFoundError:
+            return True
+
+    from conftest import Probe
+    assert Probe.wait_until(gone, 10), f"child {child_pid} still alive"
