@@ -6,12 +6,13 @@ pdgc_controller:
     robot: omx_x                  # config/robots/<name>.yaml or a path
     joints: [joint1, joint2, joint3, joint4]
     control_law: pdgc             # pdgc | pd_desired_gravity | pd | pd_feedforward | pd_feedforward_desired
-    # Seed 000 Table III, ITAE row: the one paper gain set that stays stable sampled at the driver's
-    # default 1 kHz along the whole π/4 step (omx_control.stability: stable for T < 1.25 ms on that
-    # path; some other poses need T < 0.69 ms). Along the step the ISE, ITSE and PTL rows need
-    # T < 0.50, 0.92 and 0.27 ms (config/gains/paper_*.yaml: run the driver at 4 kHz).
+    # Stable sampled at the driver's default 1 kHz at every pose (omx_control.stability: sampled
+    # loop stable for T < 1.55 ms over 83 poses across the joint limits, incl. the poses the arm
+    # falls to when the driver runs before the controller): seed 000 Table III ITAE kp with its kd
+    # halved. The paper's own rows need faster sampling (config/gains/paper_*.yaml: ISE T < 0.50 ms
+    # along the π/4 step; the unmodified ITAE row is unstable at 1 kHz at 9 of those 83 poses).
     kp: [34.1013, 35.8940, 15.7779, 31.5020]
-    kd: [1.1599, 1.7048, 0.6879, 0.0926]
+    kd: [0.5800, 0.8524, 0.3440, 0.0463]
     torque_limit: 4.0             # |u| per joint, seed 000 §IV.B (XM430-W350)
     command_interface: current    # current: goal_current in A (u / torque_constant) | effort: goal_effort in N·m
     torque_constant: 1.78         # N·m/A, ROBOTIS open_manipulator_controls (PARAMETERS.md)

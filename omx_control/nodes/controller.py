@@ -15,6 +15,7 @@ waits for a new goal.
 """
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import time
@@ -181,6 +182,10 @@ class Controller(Node):
         self.get_logger().info(
             f"ready: law {self.law_name}, robot {self.robot.name}, output {self.interface}, "
             f"kp {self.kp.tolist()}, kd {self.kd.tolist()}")
+        # everything alive now (model, rclpy, numpy) is never scanned again by the cyclic GC, so a
+        # collection triggered by the tick's allocations stays short (bench: p99 of the callback)
+        gc.collect()
+        gc.freeze()
 
     # ------------------------------------------------------------------ parameters
     def _apply(self, settings):
