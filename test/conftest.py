@@ -46,6 +46,11 @@ def _isolate_ros_graph() -> int:
 _isolate_ros_graph()   # at import: before any test module can call rclpy.init
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    # lark (pulled in by the ROS message tooling) imports the deprecated sre_parse: not ours
+    config.addinivalue_line("filterwarnings", "ignore:module 'sre_:DeprecationWarning")
+
+
 @pytest.fixture(scope="session", autouse=True)
 def ros_domain() -> int:
     """This session's ROS_DOMAIN_ID (set at conftest import; re-asserted here)."""
