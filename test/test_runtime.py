@@ -419,3 +419,13 @@ def test_children_of_a_killed_test_process_are_terminated(launch, tmp_path):
 
     from conftest import Probe
     assert Probe.wait_until(gone, 10), f"child {child_pid} still alive"
+
+
+def test_message_type_resolves_both_spellings_and_refuses_unknown():
+    from diagnostic_msgs.msg import DiagnosticArray
+    assert runtime.message_type("sensor_msgs/msg/JointState") is JointState
+    assert runtime.message_type("diagnostic_msgs/DiagnosticArray") is DiagnosticArray
+    with pytest.raises(runtime.ConfigError, match="not found"):
+        runtime.message_type("sensor_msgs/msg/NoSuchThing")
+    with pytest.raises(runtime.ConfigError, match="expected 'package/msg/Name'"):
+        runtime.message_type("JointState")

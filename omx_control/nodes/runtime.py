@@ -24,7 +24,8 @@ Contents:
   ``<name>: error: <reason>``, exit 2. Ctrl-C at any point (import, init, factory, spin) → no traceback.
 - `request_exit(code)`: a node (e.g. the goal CLI) ends its own run with an exit status.
 - `declare`: one call per parameter, with a ParameterDescriptor (description, ranges, read-only).
-- `stamp_to_ns`, `ns_to_stamp`, `joint_state`: message helpers (ns = int nanoseconds).
+- `stamp_to_ns`, `ns_to_stamp`, `joint_state`: message helpers (ns = int nanoseconds);
+  `message_type("sensor_msgs/msg/JointState")` → the message class.
 - `ThrottledWarnings`: hot-path-free warnings (record a reason, a 1 Hz steady timer logs it).
 - `SENSOR_QOS`, `COMMAND_QOS` (reliable, depth 100), `LATCHED_QOS` (goal publishers),
   `GOAL_QOS` (goal subscribers: matches volatile and latched publishers).
@@ -74,7 +75,7 @@ except (ImportError, AttributeError):  # pragma: no cover
 
 __all__ = [
     "COMMAND_QOS", "GOAL_QOS", "LATCHED_QOS", "SENSOR_QOS", "StartupInterrupt", "ThrottledWarnings",
-    "declare", "install_startup_handlers", "joint_state", "ns_to_stamp", "request_exit",
+    "declare", "install_startup_handlers", "joint_state", "message_type", "ns_to_stamp", "request_exit",
     "run_node", "stamp_to_ns", "stop_requested",
 ]
 
@@ -505,6 +506,25 @@ def joint_state(names: Sequence[str], stamp: Union[Time, int], position: Any = (
     if len(effort):
         msg.effort = _doubles(effort)
     return msg
+
+
+def message_type(type_name: str) -> type:
+    """The Python class of a ROS message type: "sensor_msgs/msg/JointState" or "sensor_msgs/JointState".
+
+    For nodes that pick their types from data (e.g. a recorder's topic list).
+    Raises ConfigError naming the type and the expected form if it cannot be imported.
+    """
+    import importlib
+    parts = type_name.strip("/").split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise ConfigError(f"message type {type_name!r}: expected 'package/msg/Name'")
+    package, kind, name = parts
+    try:
+        return getattr(importlib.import_module(f"{package}.{kind}"), name)
+    except (ImportError, AttributeError):
+        raise ConfigError(f"message type {type_name!r}: not found (is the package installed?)") from None
 
 
 # --------------------------------------------------------------------------- throttled warnings
