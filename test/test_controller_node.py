@@ -229,6 +229,12 @@ def test_trajectory_with_bad_timing_or_names_is_refused(probe, controller):
     probe.trajectory.publish(traj)
     assert wait_for_log(controller, "trajectory refused: positions: unknown joint name", timeout=5.0), \
         controller.stderr
+    traj.joint_names = NAMES
+    traj.points = traj.points[:1]
+    traj.header.stamp.sec = 1000  # far from the samples' clock (wall time here)
+    probe.trajectory.publish(traj)
+    assert wait_for_log(controller, "stamp 0 starts the trajectory on arrival", timeout=5.0), \
+        controller.stderr
 
 
 @pytest.mark.parametrize("values, reason", [

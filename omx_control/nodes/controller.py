@@ -50,6 +50,8 @@ POSITION_LIMIT = 100.0     # rad: anything larger in joint_states is garbage, no
 VELOCITY_LIMIT = 1000.0    # rad/s
 RATE_WINDOW = 64           # stamps kept to measure the sample rate
 CONTROLLER_NAME = "pdgc_controller"
+MAX_TRAJECTORY_START_OFFSET_S = 60.0  # a trajectory stamped further from the samples' time is refused
+GAIN_RANGE = (1e-9, 1e6)   # descriptor range of kp, kd (> 0); validate() checks finiteness too
 
 
 def controller_defaults():
@@ -123,9 +125,11 @@ class Controller(Node):
             "control_law": declare(self, "control_law", defaults["control_law"],
                                    "control law: " + " | ".join(laws.LAWS)),
             "kp": declare(self, "kp", [float(v) for v in defaults["kp"]],
-                          "proportional gains, N·m/rad, one per joint, > 0"),
+                          "proportional gains, N·m/rad, one per joint, > 0",
+                          float_range=GAIN_RANGE),
             "kd": declare(self, "kd", [float(v) for v in defaults["kd"]],
-                          "derivative gains, N·m·s/rad, one per joint, > 0"),
+                          "derivative gains, N·m·s/rad, one per joint, > 0",
+                          float_range=GAIN_RANGE),
             "torque_limit": declare(self, "torque_limit", float(defaults["torque_limit"]),
                                     "|u| limit per joint, N·m", float_range=(1e-6, 1000.0)),
             "command_interface": declare(self, "command_interface", defaults["command_interface"],
@@ -359,6 +363,9 @@ class Controller(Node):
         def apply(t_now):
             start = t_now if stamp_ns == 0 or self._epoch_ns is None else \
                 (stamp_ns - self._epoch_ns) * 1e-9
+            if abs(start - t_now) > MAX_TRAJECTORY_START_OFFSET_S:
+                raise ValueError(f"header.stamp is {start - t_now:+.3f} s from the joint_states "
+                                 "time (another clock?); stamp 0 starts the trajectory on arrival")
             self.schedule.trajectory(times, positions, velocities, accelerations, start, t_now)
 
         self._set_goal(apply, f"trajectory of {len(points)} points")
