@@ -141,6 +141,7 @@ class DriverCore:
                            bus_watchdog=cfg.bus_watchdog)
         self.plant = Plant(robot, servos, rate_hz=cfg.rate_hz, substeps=cfg.substeps, q0=q0,
                            payload_kg=cfg.payload_kg, friction=cfg.friction)
+        self.plant.warm_up()
         self.config = cfg
         self.servos = servos
         self.robot = robot

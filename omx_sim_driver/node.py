@@ -7,7 +7,10 @@ Services: `~/reboot` (std_srvs/Trigger), `~/torque_enable` (std_srvs/SetBool).
 """
 from __future__ import annotations
 
+import gc
+import os
 import sys
+import threading
 import time
 
 from omx_control.nodes import runtime  # noqa: I001  (first: start-up signal cover)
@@ -33,8 +36,6 @@ class DriverNode(Node):
         super().__init__(self.NODE_NAME)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.core = DriverCore(self._declare_parameters(), start_ns=0)
-        if not self.core.lockstep:  # realtime: sample times are ROS (wall) time
-            self.core.start_ns = self.get_clock().now().nanoseconds
         self.names = self.core.joints
         self.warnings = ThrottledWarnings(self, period=1.0)
         self.state_pub = self.create_publisher(JointState, "joint_states", SENSOR_QOS)
@@ -46,14 +47,31 @@ class DriverNode(Node):
         self.create_service(SetBool, "~/torque_enable", self.on_torque_enable)
         self.create_timer(1.0 / self.diagnostics_rate, self.publish_diagnostics, clock=steady)
         self.scheduler = None
+        self.loop = None
+        self.lock = threading.Lock()     # the realtime thread vs command / service callbacks
         self._published_ns = time.monotonic_ns()
         if self.core.lockstep:
             self._timeout_ns = int(self.core.config.command_timeout_s * 1e9)
             self.create_timer(min(self.core.config.command_timeout_s / 4, 0.01), self.on_watch, clock=steady)
+            self.publish_state()
         else:
-            self.scheduler = PeriodScheduler(self.core.period_ns, time.monotonic_ns())
-            self.create_timer(self.core.period_ns * 1e-9, self.on_tick, clock=steady)
+            self.publish_diagnostics()   # first-use costs (type support, serialisation) before the clock runs
+
+    def on_spin(self) -> None:
+        """Called by run_node after every spin_once: starts the realtime clock once the executor has spun a
+        few times (its start-up holds the GIL for tens of ms, which would count as missed periods)."""
+        if self.core.lockstep or self.loop is not None:
+            return
+        self._spins = getattr(self, "_spins", 0) + 1
+        if self._spins < 3:              # the executor's first spins hold the GIL for ~20 ms
+            return
+        gc.collect()
+        gc.freeze()                      # start-up objects out of the collector's way: shorter GIL pauses
+        self.core.start_ns = self.get_clock().now().nanoseconds   # sample k at ROS (wall) time start + k T
+        self.scheduler = PeriodScheduler(self.core.period_ns, time.monotonic_ns())
         self.publish_state()
+        self.loop = RealtimeLoop(self, self.realtime_priority)
+        self.loop.start()
 
     def _declare_parameters(self) -> DriverConfig:
         from omx_control.model import load_robot
@@ -101,6 +119,9 @@ class DriverNode(Node):
         )
         self.diagnostics_rate = declare(self, "diagnostics_rate", 2.0, "diagnostics publication rate, Hz",
                                         float_range=(0.01, 100.0), read_only=True)
+        self.realtime_priority = declare(self, "realtime_priority", 0, "realtime mode: SCHED_FIFO priority of "
+                                         "the period thread (1-99, needs CAP_SYS_NICE), 0 = normal scheduling",
+                                         int_range=(0, 99), read_only=True)
         return cfg
 
     # ------------------------------------------------------------------------------------------ state
@@ -114,12 +135,18 @@ class DriverNode(Node):
         self.state_pub.publish(msg)
         self._published_ns = time.monotonic_ns()
 
-    def on_tick(self) -> None:
-        """Realtime: integrate the periods due at this wall-clock time, publish the newest state."""
-        due = self.scheduler.due(time.monotonic_ns())
+    def on_tick(self, now_ns: int) -> None:
+        """Realtime (period thread): integrate the periods due at this wall-clock time, publish the newest."""
+        due = self.scheduler.due(now_ns)
         if due:
-            self.core.advance(due)
-            self.publish_state()
+            with self.lock:
+                self.core.advance(due)
+                self.publish_state()
+
+    def destroy_node(self):
+        if self.loop is not None:
+            self.loop.stop()
+        return super().destroy_node()
 
     def on_watch(self) -> None:
         """Lockstep: no answer within command_timeout -> integrate with the last command; before the first
@@ -138,27 +165,36 @@ class DriverNode(Node):
 
     def _command(self, kind: str, msg: JointState) -> None:
         stamp = msg.header.stamp
-        outcome = self.core.command(kind, msg.name, msg.effort, stamp.sec * 1_000_000_000 + stamp.nanosec)
+        with self.lock:
+            outcome = self.core.command(kind, msg.name, msg.effort, stamp.sec * 1_000_000_000 + stamp.nanosec)
+            if outcome.answers:
+                self.core.advance()
+                self.publish_state()
         if outcome.reason is not None:
             self.warnings.note(f"goal_{kind} rejected: {outcome.reason}", outcome.detail)
-        if outcome.answers:
-            self.core.advance()
-            self.publish_state()
 
     # --------------------------------------------------------------------------------------- services
     def on_reboot(self, _request, response):
-        response.success, response.message = self.core.reboot()
+        with self.lock:
+            response.success, response.message = self.core.reboot()
         return response
 
     def on_torque_enable(self, request, response):
-        response.success, response.message = self.core.torque_enable(request.data)
+        with self.lock:
+            response.success, response.message = self.core.torque_enable(request.data)
         return response
 
     # ------------------------------------------------------------------------------------ diagnostics
     def publish_diagnostics(self) -> None:
         array = DiagnosticArray()
-        array.header.stamp = ns_stamp(self.core.stamp_ns)
-        for servo in self.core.servo_status():
+        with self.lock:
+            array.header.stamp = ns_stamp(self.core.stamp_ns)
+            servos, info = self.core.servo_status(), self.core.driver_status()
+            if self.scheduler is not None:
+                info.update(self.scheduler.stats())
+        if self.loop is not None:
+            info["realtime_priority"] = self.loop.priority_status
+        for servo in servos:
             status = DiagnosticStatus(name=f"{self.NODE_NAME}: {servo['joint']}", hardware_id=servo["joint"])
             if servo["hardware_error_status"]:
                 status.level, status.message = DiagnosticStatus.ERROR, "hardware error: " + ", ".join(
@@ -171,9 +207,6 @@ class DriverNode(Node):
                 status.level, status.message = DiagnosticStatus.OK, "ok"
             status.values = [KeyValue(key=k, value=str(v)) for k, v in servo.items() if k not in ("joint",)]
             array.status.append(status)
-        info = self.core.driver_status()
-        if self.scheduler is not None:
-            info.update(self.scheduler.stats())
         bus = DiagnosticStatus(name=f"{self.NODE_NAME}: bus", hardware_id="bus", level=DiagnosticStatus.OK,
                                message=f"{info['mode']}, {info['rejected_commands']} rejected commands")
         rejections = info.pop("rejections")
@@ -181,6 +214,39 @@ class DriverNode(Node):
         bus.values += [KeyValue(key=f"rejected: {reason}", value=str(count)) for reason, count in rejections.items()]
         array.status.append(bus)
         self.diag_pub.publish(array)
+
+
+class RealtimeLoop(threading.Thread):
+    """Realtime mode's period thread: sleeps to each period's wall-clock deadline (monotonic clock), then
+    `node.on_tick`. With a priority > 0 it asks for SCHED_FIFO (what ros2_control's thread_priority does), so
+    the periods keep time on a loaded machine; refused -> normal scheduling, reported in diagnostics."""
+
+    def __init__(self, node: DriverNode, priority: int):
+        super().__init__(name="omx_driver-realtime", daemon=True)
+        self.node = node
+        self.priority = int(priority)
+        self.priority_status = "0 (normal scheduling)"
+        self._halt = threading.Event()
+        sys.setswitchinterval(2e-4)      # a woken period thread gets the GIL within 0.2 ms
+
+    def run(self) -> None:
+        if self.priority:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+                self.priority_status = f"{self.priority} (SCHED_FIFO)"
+            except (OSError, AttributeError) as exc:
+                self.priority_status = f"{self.priority} refused ({exc}): normal scheduling"
+        sched, node, period = self.node.scheduler, self.node, self.node.core.period_ns
+        while not self._halt.is_set():
+            delay = sched.start_ns + (sched.done + 1) * period - time.monotonic_ns()
+            if delay > 0:
+                time.sleep(delay * 1e-9)
+            node.on_tick(time.monotonic_ns())
+
+    def stop(self) -> None:
+        self._halt.set()
+        if self.is_alive() and threading.current_thread() is not self:
+            self.join(timeout=2.0)
 
 
 def ns_stamp(ns: int):

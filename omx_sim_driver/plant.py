@@ -244,6 +244,18 @@ class Plant:
         """(position rad, velocity rad/s, present current A, effort N·m) as the servos report them."""
         return self.servos.report(self._q.reshape(self.shape), self._dq.reshape(self.shape))
 
+    def warm_up(self) -> None:
+        """Load the compiled kernels (numba's cache: ~15 ms on first use) on scratch copies of the state, so
+        that the first real period costs what every other one does. The plant's state is not touched."""
+        q, dq = self._q[:1].copy(), self._dq[:1].copy()
+        zeros = np.zeros_like(q)
+        integrate_period(self._args, self._scratch, q, dq, zeros, zeros, 1e-6, 1, self._lower, self._upper,
+                         self._viscous, self._coulomb, self._mapped, self._a_map, self._a_inv, self._hold)
+        if self.servos.motor_model == "dc_motor":
+            from .servo import dc_current_step
+            dc_current_step(np.zeros(2), 0.1, 0.0, 1e-3, 1.0, 1e-3, 1.0, 10.0, 12.0)
+            dc_current_step(np.zeros(2), 0.1, 0.0, 1e-3, 1.0, 1e-3, 1.0, 10.0)
+
     # ----------------------------------------------------------------------------------------------- time
     def write_goal_current(self, goal_current_a) -> np.ndarray:
         """Goal Current bus write (A, shape of the servos); returns the accepted mask (see ServoBank)."""
