@@ -332,6 +332,14 @@ def test_declare_read_only_refuses_later_set(make_node):
     assert not node.set_parameters([Parameter("robot", value="pelican")])[0].successful
 
 
+def test_declare_dynamic_typing_accepts_a_later_value_of_another_type(make_node):
+    from rclpy.parameter import Parameter
+    node = make_node()
+    assert runtime.declare(node, "robot_or_scale", 1.0, "anything", dynamic_typing=True) == 1.0
+    assert node.set_parameters([Parameter("robot_or_scale", value="omx_x")])[0].successful
+    assert node.get_parameter("robot_or_scale").value == "omx_x"
+
+
 def test_throttled_warnings_count_per_reason_and_reset_each_flush(make_node):
     warnings = runtime.ThrottledWarnings(make_node(), period=1000.0)   # timer never fires here
     for _ in range(7):
