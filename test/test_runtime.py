@@ -437,3 +437,14 @@ def test_message_type_resolves_both_spellings_and_refuses_unknown():
         runtime.message_type("sensor_msgs/msg/NoSuchThing")
     with pytest.raises(runtime.ConfigError, match="expected 'package/msg/Name'"):
         runtime.message_type("JointState")
+
+
+def test_a_node_in_another_domain_is_not_seen_by_the_probe(launch, probe, ros_domain):
+    other_domain = str(ros_domain % 101 + 1)          # also in [1, 101], never ours
+    outsider = launch(sys.executable, SAMPLE, env={"ROS_DOMAIN_ID": other_domain})
+    insider = start_sample(launch)
+    assert outsider.wait_for_output("sample_node: ready", timeout=20)
+    assert insider.wait_for_output("sample_node: ready", timeout=20)
+    assert probe.wait_until(lambda: probe.node.count_subscribers("ping") >= 1, timeout=20)
+    time.sleep(1.5)     # give the outsider every chance to be discovered, were it visible
+    assert probe.node.count_subscribers("ping") == 1
