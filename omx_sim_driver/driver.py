@@ -36,7 +36,8 @@ XM430_CURRENT_LIMIT_A = 1193 * 2.69e-3
 @dataclass(frozen=True)
 class DriverConfig:
     """The driver's parameters (DESIGN §6), SI units; validated by DriverCore."""
-    joints: tuple = ()                     # topic joint names, in the robot's joint order; () = the robot's
+    joints: tuple = ()                     # topic joint names: the robot's (any order), or new names in the
+                                           # robot's joint order; () = the robot's
     rate_hz: float = 1000.0
     mode: str = "realtime"
     command_timeout_s: float = 0.1
@@ -128,6 +129,9 @@ class DriverCore:
         if len(joints) != robot.n:
             raise ConfigError(f"joints has {len(joints)} names, robot {robot.name!r} has {robot.n} joints "
                               f"{list(robot.joint_names)}")
+        if set(joints) == set(robot.joint_names):
+            joints = tuple(robot.joint_names)   # the robot's names in any order: matched by name
+        # otherwise: new names for the robot's joints, in the robot's joint order
         self.order = JointOrder(joints)          # ConfigError on duplicates
         self.joints = list(joints)
         n = robot.n

@@ -116,3 +116,12 @@ def test_config_driver_yaml_holds_the_built_in_defaults():
     assert (p["bus_watchdog"], p["friction"], p["quantize"], p["overload_time"], p["servo_config"]) == (
         d.bus_watchdog, d.friction, d.quantize, d.overload_time_s, d.servo_config)
     assert p["initial_positions"] == [0.0] * 4 and p["joints"] == NAMES
+
+
+def test_joints_parameter_matches_the_robot_names_by_name_or_renames_in_order():
+    shuffled = DriverCore(DriverConfig(mode="lockstep", joints=("joint4", "joint2", "joint3", "joint1")))
+    assert shuffled.joints == NAMES                      # same joints: values stay on the right joint
+    renamed = DriverCore(DriverConfig(mode="lockstep", joints=("a1", "a2", "a3", "a4")))
+    renamed.command("current", ["a4", "a3", "a2", "a1"], [0.4, 0.3, 0.2, 0.1], 0)
+    assert renamed.joints == ["a1", "a2", "a3", "a4"]
+    assert renamed.servos.goal_current_a == pytest.approx([0.1, 0.2, 0.3, 0.4])
