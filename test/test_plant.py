@@ -205,3 +205,27 @@ def test_bad_plant_parameters_raise_config_error():
         make_plant(q0=[0.0, 2.0, 0.0, 0.0])
     with pytest.raises(ConfigError, match="payload"):
         make_plant(payload_kg=-1.0)
+
+
+def test_chain_map_robot_matches_rk4_around_the_public_forward_dynamics():
+    """Seed 002's robot (absolute link angles: a chain_map) through the plant's mapped kernel path, against
+    classical RK4 written around RobotModel.forward_dynamics (which applies the map itself)."""
+    robot = load_robot("chen2003")
+    assert robot.chain_map is not None
+    servos = ServoBank(XM, (robot.n,))
+    plant = Plant(robot, servos, rate_hz=1000.0, substeps=4, q0=[0.2, -0.3])
+    goal = np.array([0.3, -0.2])
+    tau = servos.torque_constant * goal
+    q, dq, h = np.array([0.2, -0.3]), np.zeros(2), 0.25e-3
+    f = robot.forward_dynamics
+    for _ in range(200):
+        plant.step(goal)
+        for _ in range(4):
+            a1 = f(q, dq, tau)
+            a2 = f(q + h / 2 * dq, dq + h / 2 * a1, tau)
+            a3 = f(q + h / 2 * (dq + h / 2 * a1), dq + h / 2 * a2, tau)
+            a4 = f(q + h * (dq + h / 2 * a2), dq + h * a3, tau)
+            q = q + h / 6 * (dq + 2 * (dq + h / 2 * a1) + 2 * (dq + h / 2 * a2) + (dq + h * a3))
+            dq = dq + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+    assert plant.q == pytest.approx(q, abs=1e-9)
+    assert np.max(np.abs(plant.q - [0.2, -0.3])) > 0.01
