@@ -18,6 +18,7 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from scipy.optimize import fsolve
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from omx_control import metrics
 from omx_control.model import load_robot
@@ -52,6 +53,7 @@ class Loop:
         self.references = self.probe.collect("reference", JointState, 200000)
         self.goal_pub = node.create_publisher(JointState, "goal", LATCHED_QOS)
         self.pose_pub = node.create_publisher(PoseStamped, "goal_pose", LATCHED_QOS)
+        self.trajectory_pub = node.create_publisher(JointTrajectory, "trajectory", LATCHED_QOS)
         self.set_client = node.create_client(SetParameters, "/pdgc_controller/set_parameters")
         if goal_first is not None:
             self.goal(goal_first)
@@ -229,6 +231,39 @@ def test_feedforward_laws_track_a_4567_move_better_than_pd_at_equal_gains(loop):
     assert errors["pd_feedforward"] < 0.5 * errors["pd"]
     assert errors["pd_feedforward_desired"] < 0.5 * errors["pd"]
     loop.set(control_law="pdgc", goal_duration=0.0)
+
+
+def test_trajectory_with_accelerations_is_tracked_by_pd_feedforward(loop):
+    """JointTrajectory points with positions, velocities and accelerations: the controller
+    interpolates them (quintic Hermite) and PD + feedforward (seed 002 eq. 5, using θ̈d) tracks
+    the reference within 1e-3 rad and ends on the last point."""
+    loop.set(control_law="pdgc", goal_duration=0.0)
+    loop.goal(np.zeros(4))
+    loop.settle(0.8)
+    loop.set(control_law="pd_feedforward")
+    msg = JointTrajectory()
+    msg.joint_names = NAMES
+    points = [(0.5, [0.3, 0.2, -0.2, 0.3], [0.6, 0.0, -0.4, 0.5], [0.0, -1.0, 0.0, 0.0]),
+              (1.0, [0.5, -0.1, -0.4, 0.6], [0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0])]
+    for t, q, v, a in points:
+        point = JointTrajectoryPoint(positions=q, velocities=v, accelerations=a)
+        point.time_from_start.sec, point.time_from_start.nanosec = int(t), int(round(t % 1 * 1e9))
+        msg.points.append(point)
+    t_start = loop.now()
+    loop.trajectory_pub.publish(msg)
+    loop.run_for(1.6)
+    measured = {stamp_to_ns(m.header.stamp): np.array(m.position) for m in list(loop.states)
+                if stamp_to_ns(m.header.stamp) * 1e-9 >= t_start}
+    refs = [r for r in list(loop.references) if stamp_to_ns(r.header.stamp) in measured]
+    moving = [r for r in refs if np.abs(np.array(r.velocity)).max() > 0.05]
+    assert len(moving) > 1000  # the reference really moved (~1 s at 4 kHz, most of it recorded)
+    worst_error = max(np.abs(np.array(r.position) - measured[stamp_to_ns(r.header.stamp)]).max()
+                       for r in refs)
+    assert worst_error < 1e-3
+    assert np.array(refs[-1].position) == pytest.approx(points[-1][1], abs=1e-12)
+    _, q, _ = loop.arrays(loop.now() - 0.01)
+    assert np.abs(q[-1] - points[-1][1]).max() < 1e-4
+    loop.set(control_law="pdgc")
 
 
 def test_goal_pose_settles_within_1mm_by_fk_and_unreachable_pose_keeps_the_arm(loop):
