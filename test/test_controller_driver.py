@@ -6,7 +6,6 @@ independent of machine load); controller `omx_controller`. Times are the driver'
 import math
 import os
 import sys
-import time
 from pathlib import Path
 
 import numpy as np

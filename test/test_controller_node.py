@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from omx_control.model import load_robot
-from omx_control.nodes.runtime import (COMMAND_QOS, LATCHED_QOS, SENSOR_QOS, joint_state,
+from omx_control.nodes.runtime import (LATCHED_QOS, SENSOR_QOS, joint_state,
                                        stamp_to_ns)
 
 ROBOT = load_robot("omx_x")

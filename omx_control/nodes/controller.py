@@ -243,28 +243,9 @@ class Controller(Node):
             return
         stamp = msg.header.stamp
         stamp_ns = stamp_to_ns(stamp)
-        self._last_arrival = time.monotonic()
-        if self._epoch_ns is None:
-            self._start(q, stamp_ns)
-        elif self._stamp_check and (self.get_clock().now().nanoseconds - stamp_ns
-                                    > self.stale_timeout_ns):
-            self.stale_samples += 1
-            if not self._stale:
-                self._stale, self._stale_since = True, self._last_arrival
-                self._events.append(("warn", f"joint_states stamped more than {self.stale_timeout:g}"
-                                             " s ago: commanding stopped"))
+        if not self._fresh(q, stamp_ns):
             return
         t = (stamp_ns - self._epoch_ns) * 1e-9
-        if self._stale:
-            self._stale = False
-            if self._goal_while_stale:
-                what = "tracking the goal received meanwhile"
-            else:
-                self.schedule.hold(q, t)
-                what = "holding the measured position until a new goal"
-            self._goal_while_stale = False
-            self._events.append(("info", "fresh joint_states again after "
-                                         f"{self._last_arrival - self._stale_since:.3f} s: {what}"))
         qd, dqd, ddqd = self.schedule.sample(t)
         u = laws.saturate(self.law(self.robot, q, dq, qd, dqd, ddqd, self.kp, self.kd),
                           self.torque_limit)
@@ -278,6 +259,33 @@ class Controller(Node):
         self._stamps[self._stamp_count % RATE_WINDOW] = stamp_ns
         self._stamp_count += 1
 
+    def _fresh(self, q, stamp_ns):
+        """Bookkeeping of one valid sample: False if it is stale (not to be answered). The first
+        sample starts the clock and the hold; the first fresh one after stale ones holds its own
+        position (bumpless resume) unless a goal came meanwhile. Log lines go to the timer."""
+        self._last_arrival = time.monotonic()
+        if self._epoch_ns is None:
+            self._start(q, stamp_ns)
+            return True
+        if self._stamp_check and self.get_clock().now().nanoseconds - stamp_ns > self.stale_timeout_ns:
+            self.stale_samples += 1
+            if not self._stale:
+                self._stale, self._stale_since = True, self._last_arrival
+                self._events.append(("warn", f"joint_states stamped more than {self.stale_timeout:g}"
+                                             " s ago: commanding stopped"))
+            return False
+        if self._stale:
+            self._stale = False
+            if self._goal_while_stale:
+                what = "tracking the goal received meanwhile"
+            else:
+                self.schedule.hold(q, (stamp_ns - self._epoch_ns) * 1e-9)
+                what = "holding the measured position until a new goal"
+            self._goal_while_stale = False
+            self._events.append(("info", "fresh joint_states again after "
+                                         f"{self._last_arrival - self._stale_since:.3f} s: {what}"))
+        return True
+
     def _start(self, q, stamp_ns):
         """First sample: clock epoch, hold the measured position (or apply an early goal)."""
         self._epoch_ns = stamp_ns
@@ -285,8 +293,11 @@ class Controller(Node):
         self._stamp_check = abs(age) < 1_000_000_000
         self.schedule.hold(q, 0.0)
         if self._pending_goal is not None:
-            goal, self._pending_goal = self._pending_goal, None
-            goal(0.0)
+            (apply, what), self._pending_goal = self._pending_goal, None
+            try:
+                apply(0.0)
+            except ValueError as exc:
+                self._events.append(("warn", f"{what} refused: {exc}; holding the first position"))
 
     # ------------------------------------------------------------------ goals
     def _now(self):
@@ -295,7 +306,7 @@ class Controller(Node):
     def _set_goal(self, apply, what):
         """Run apply(t) now, or at the first sample if none came yet; log a refusal (one line)."""
         if self._epoch_ns is None:
-            self._pending_goal = apply
+            self._pending_goal = (apply, what)
             self.get_logger().info(f"{what} received before any joint_states: applied at the first")
             return
         try:
