@@ -41,7 +41,7 @@ class DriverConfig:
     rate_hz: float = 1000.0
     mode: str = "realtime"
     command_timeout_s: float = 0.1
-    substeps: int = 4
+    substeps: int = 0                      # RK4 steps per period; 0 = auto, internal step <= 0.25 ms
     initial_positions: tuple = ()          # rad; () = zeros (seed 000's initial configuration)
     robot: str = "omx_x"
     payload_kg: float = 0.0
@@ -53,6 +53,15 @@ class DriverConfig:
     quantize: bool = False
     overload_time_s: float = 1.0
     servo_config: str = "xm430_w350"
+
+
+AUTO_STEP_S = 0.25e-3
+
+
+def auto_substeps(rate_hz: float) -> int:
+    """Substeps for an internal RK4 step of at most 0.25 ms (4 at 1 kHz, 1 at 4 kHz): free fall then matches
+    a 0.1 ms reference to ~1e-13 rad (test_plant), far below any effect studied."""
+    return max(1, int(np.ceil(1.0 / (rate_hz * AUTO_STEP_S) - 1e-9)))
 
 
 class PeriodScheduler:
@@ -143,7 +152,8 @@ class DriverCore:
             overload_time_s=cfg.overload_time_s)
         servos = ServoBank(params, (n,), motor_model=cfg.motor_model, quantize=cfg.quantize,
                            bus_watchdog=cfg.bus_watchdog)
-        self.plant = Plant(robot, servos, rate_hz=cfg.rate_hz, substeps=cfg.substeps, q0=q0,
+        substeps = cfg.substeps if cfg.substeps else auto_substeps(cfg.rate_hz)
+        self.plant = Plant(robot, servos, rate_hz=cfg.rate_hz, substeps=substeps, q0=q0,
                            payload_kg=cfg.payload_kg, friction=cfg.friction)
         self.plant.warm_up()
         self.config = cfg

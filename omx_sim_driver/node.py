@@ -14,7 +14,8 @@ import threading
 import time
 
 from omx_control.nodes import runtime  # noqa: I001  (first: start-up signal cover)
-from omx_control.nodes.runtime import COMMAND_QOS, SENSOR_QOS, ThrottledWarnings, declare, joint_state
+from omx_control.nodes.runtime import (COMMAND_QOS, SENSOR_QOS, ThrottledWarnings, declare, joint_state,
+                                       stamp_to_ns)
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -90,8 +91,8 @@ class DriverNode(Node):
             command_timeout_s=declare(self, "command_timeout", d.command_timeout_s,
                                       "lockstep: wait this long for the answering command, s",
                                       float_range=(1e-4, 3600.0), read_only=True),
-            substeps=declare(self, "substeps", d.substeps, "RK4 steps per control period", int_range=(1, 1000),
-                             read_only=True),
+            substeps=declare(self, "substeps", d.substeps, "RK4 steps per control period, 0 = auto (internal "
+                             "step <= 0.25 ms: 4 at 1 kHz, 1 at 4 kHz)", int_range=(0, 1000), read_only=True),
             initial_positions=tuple(declare(self, "initial_positions", [0.0] * robot.n,
                                             "initial joint positions, rad", read_only=True)),
             payload_kg=declare(self, "payload", d.payload_kg, "point mass at the end effector, kg",
@@ -164,9 +165,8 @@ class DriverNode(Node):
         self._command("effort", msg)
 
     def _command(self, kind: str, msg: JointState) -> None:
-        stamp = msg.header.stamp
         with self.lock:
-            outcome = self.core.command(kind, msg.name, msg.effort, stamp.sec * 1_000_000_000 + stamp.nanosec)
+            outcome = self.core.command(kind, msg.name, msg.effort, stamp_to_ns(msg.header.stamp))
             if outcome.answers:
                 self.core.advance()
                 self.publish_state()
@@ -194,6 +194,9 @@ class DriverNode(Node):
                 info.update(self.scheduler.stats())
         if self.loop is not None:
             info["realtime_priority"] = self.loop.priority_status
+            if "refused" in self.loop.priority_status and not getattr(self, "_priority_warned", False):
+                self._priority_warned = True
+                self.warnings.note("realtime_priority refused", self.loop.priority_status)
         for servo in servos:
             status = DiagnosticStatus(name=f"{self.NODE_NAME}: {servo['joint']}", hardware_id=servo["joint"])
             if servo["hardware_error_status"]:

@@ -125,3 +125,10 @@ def test_joints_parameter_matches_the_robot_names_by_name_or_renames_in_order():
     renamed.command("current", ["a4", "a3", "a2", "a1"], [0.4, 0.3, 0.2, 0.1], 0)
     assert renamed.joints == ["a1", "a2", "a3", "a4"]
     assert renamed.servos.goal_current_a == pytest.approx([0.1, 0.2, 0.3, 0.4])
+
+
+def test_auto_substeps_keep_the_internal_step_at_most_0_25_ms():
+    from omx_sim_driver.driver import auto_substeps
+    assert [auto_substeps(r) for r in (1000.0, 4000.0, 500.0, 3000.0, 10000.0)] == [4, 1, 8, 2, 1]
+    assert lockstep_core(rate_hz=1000.0).plant.substeps == 4
+    assert lockstep_core(rate_hz=1000.0, substeps=7).plant.substeps == 7
