@@ -13,6 +13,14 @@ q is clamped to [lower, upper] and the outward velocity zeroed; a joint resting 
 points outward is held (q̈ = 0) and the free joints follow the reduced dynamics M_ff q̈_f = (τ − C q̇ − G)_f.
 The whole substep loop runs in one numba kernel over the batch, calling the model's own numba kernel
 (`RobotModel.forward_dynamics_kernel`), so the per-period Python overhead is a few calls.
+
+A batch of rollouts (the GA tuner: B gain sets at once):
+
+    servos = ServoBank(load_servo_params("xm430_w350"), (B, robot.n))
+    plant = Plant(robot, servos, rate_hz=4000.0, substeps=1, q0=q_init)     # q_init (n,) or (B, n)
+    for k in range(4000):                                                   # 1 s
+        u = np.clip(law(plant.q, plant.dq, k), -4.0, 4.0)                   # (B, n) N·m
+        plant.step(u / servos.torque_constant)                              # goal current, A
 """
 from __future__ import annotations
 

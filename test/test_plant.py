@@ -41,13 +41,14 @@ def pinocchio_free_fall(q0, duration, h=1e-4):
     return np.array(ts), np.array(qs)
 
 
-def test_free_fall_matches_pinocchio_aba_rk4_within_1e_4_rad():
+@pytest.mark.parametrize("q_start", [Q_START, np.zeros(4)], ids=["issue_pose", "upright"])
+def test_free_fall_matches_pinocchio_aba_rk4_within_1e_4_rad(q_start):
     duration = 0.5
-    t_ref, q_ref = pinocchio_free_fall(Q_START, duration)
+    t_ref, q_ref = pinocchio_free_fall(q_start, duration)
     inside = np.all((q_ref >= ROBOT.lower) & (q_ref <= ROBOT.upper), axis=1)
     # until a joint reaches a limit (the last reference sample still inside them)
     t_end = t_ref[np.argmin(inside) - 1] if not inside.all() else duration
-    plant = make_plant()
+    plant = make_plant(q0=q_start)
     errors = []
     while plant.time_s + plant.period_s <= t_end + 1e-12:
         plant.step(np.zeros(4))
@@ -55,7 +56,7 @@ def test_free_fall_matches_pinocchio_aba_rk4_within_1e_4_rad():
         errors.append(np.max(np.abs(plant.q - q_ref[k])))
     assert len(errors) >= 50                    # the comparison covered at least 50 ms
     assert max(errors) <= 1e-4
-    assert np.max(np.abs(plant.q - Q_START)) > 0.05       # it really fell
+    assert np.max(np.abs(plant.q - q_start)) > 0.05       # it really fell
 
 
 def test_holding_with_gravity_torque_drifts_less_than_1e_4_rad_in_2_s():
