@@ -2,9 +2,10 @@
 
 Baseline, measured in the same run: the same RK4 written in plain Python/numpy around the public
 `robot.forward_dynamics` (one call per stage), i.e. what the plant would cost without its numba kernel.
-Prints figures and ratios; never asserts on time.
+Each figure is the best of --repeats runs (the machine is shared). Prints figures and ratios; never asserts on
+time.
 
-    .venv/bin/python bench/bench_plant.py [--seconds 1.0]
+    .venv/bin/python bench/bench_plant.py [--seconds 1.0] [--repeats 3]
 """
 from __future__ import annotations
 
@@ -37,24 +38,30 @@ def numpy_rk4_baseline(robot, q, dq, tau, h, steps):
     return q, dq
 
 
-def time_plant(robot, params, shape, rate, substeps, motor_model, seconds):
-    plant = Plant(robot, ServoBank(params, shape, motor_model=motor_model), rate_hz=rate, substeps=substeps, q0=Q0)
-    goal = np.broadcast_to(robot.gravity(Q0) / 1.78, shape)
-    plant.step(goal)                                   # warm-up (numba cache load)
+def time_plant(robot, params, shape, rate, substeps, motor_model, seconds, repeats):
+    """Best of `repeats` runs of `seconds` simulated (the machine is shared: the minimum is the cost)."""
     periods = int(round(seconds * rate))
-    t = time.perf_counter()
-    for _ in range(periods):
-        plant.step(goal)
-    wall = time.perf_counter() - t
-    return wall, periods
+    best = float("inf")
+    for _ in range(repeats):
+        plant = Plant(robot, ServoBank(params, shape, motor_model=motor_model), rate_hz=rate, substeps=substeps,
+                      q0=Q0)
+        goal = np.broadcast_to(robot.gravity(Q0) / 1.78, shape)
+        plant.step(goal)                               # warm-up (numba cache load)
+        t = time.perf_counter()
+        for _ in range(periods):
+            plant.step(goal)
+        best = min(best, time.perf_counter() - t)
+    return best, periods
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per case (default 1)")
+    parser.add_argument("--seconds", type=float, default=1.0,
+                        help="simulated seconds per single-arm case (batch cases: a quarter), default 1")
+    parser.add_argument("--repeats", type=int, default=3, help="best of N runs per case (default 3)")
     args = parser.parse_args(argv)
-    if args.seconds <= 0:
-        parser.error("--seconds must be > 0")
+    if args.seconds <= 0 or args.repeats < 1:
+        parser.error("--seconds must be > 0 and --repeats >= 1")
     robot = load_robot("omx_x")
     params = load_servo_params("xm430_w350")
     sim = args.seconds
@@ -64,9 +71,11 @@ def main(argv=None) -> int:
     tau = robot.gravity(Q0)
     steps = int(round(min(sim, 0.25) / h))
     numpy_rk4_baseline(robot, Q0, np.zeros(4), tau, h, 10)
-    t = time.perf_counter()
-    numpy_rk4_baseline(robot, Q0, np.zeros(4), tau, h, steps)
-    base_per_substep = (time.perf_counter() - t) / steps
+    base_per_substep = float("inf")
+    for _ in range(args.repeats):
+        t = time.perf_counter()
+        numpy_rk4_baseline(robot, Q0, np.zeros(4), tau, h, steps)
+        base_per_substep = min(base_per_substep, (time.perf_counter() - t) / steps)
     print(f"baseline (numpy RK4 around robot.forward_dynamics): {base_per_substep * 1e6:.1f} us per substep, "
           f"{base_per_substep * 4000:.3f} s per simulated s at 1 kHz x 4 substeps "
           f"(real-time factor {1 / (base_per_substep * 4000):.1f})")
@@ -79,8 +88,10 @@ def main(argv=None) -> int:
              ("batch 100, 4 kHz x 1 substep, dc_motor", (100, 4), 4000.0, 1, "dc_motor")]
     single_4k = None
     for label, shape, rate, substeps, model in cases:
-        wall, periods = time_plant(robot, params, shape, rate, substeps, model, sim)
-        per_sim_s = wall / sim
+        wall, periods = time_plant(robot, params, shape, rate, substeps, model, sim if len(shape) == 1 else
+                                   sim / 4, args.repeats)
+        sim_case = periods / rate
+        per_sim_s = wall / sim_case
         arms = shape[0] if len(shape) == 2 else 1
         base = base_per_substep * rate * substeps * arms       # baseline cost of the same work, per sim s
         print(f"{label:44s} {wall / periods * 1e6:10.1f} {per_sim_s:12.4f} {1 / per_sim_s:8.2f} "
