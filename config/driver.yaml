@@ -7,7 +7,7 @@ omx_driver:
     joints: [joint1, joint2, joint3, joint4]
     rate: 1000.0                      # Hz, control / joint_states rate (seed 000 runs: 4000 in lockstep)
     mode: realtime                    # realtime (wall-clock timer) | lockstep (one period per answered state)
-    command_timeout: 0.1              # s, lockstep: wait this long for the answering command
+    command_timeout: 0.5              # s, lockstep: wait this long for the answering command
     substeps: 0                       # RK4 steps per control period, 0 = auto (step <= 0.25 ms: 4 at 1 kHz)
     initial_positions: [0.0, 0.0, 0.0, 0.0]   # rad, seed 000's initial configuration
     payload: 0.0                      # kg point mass at the end effector (model mismatch)

@@ -40,7 +40,7 @@ class DriverConfig:
                                            # robot's joint order; () = the robot's
     rate_hz: float = 1000.0
     mode: str = "realtime"
-    command_timeout_s: float = 0.1
+    command_timeout_s: float = 0.5          # s; long enough that a loaded machine does not break determinism
     substeps: int = 0                      # RK4 steps per period; 0 = auto, internal step <= 0.25 ms
     initial_positions: tuple = ()          # rad; () = zeros (seed 000's initial configuration)
     robot: str = "omx_x"
