@@ -440,3 +440,28 @@ def test_realtime_mode_publishes_at_the_rate_and_reports_timing(driver):
     d = bus.diag(lambda d: "missed_periods" in d["omx_driver: bus"])
     bus_status = d["omx_driver: bus"]
     assert float(bus_status["missed_fraction"]) < 0.5 and float(bus_status["jitter_p99_s"]) >= 0.0
+
+
+def test_realtime_mode_holds_the_latest_command(driver):
+    """Realtime: any (here unstamped) valid command is applied from the next period on and held (ZOH)."""
+    proc, bus = driver(None, mode="realtime", rate=200.0)
+    bus.send("current", [0.25, 0.0, 0.0, 0.0], states_stamp(0))
+    assert bus.probe.wait_until(lambda: bus.latest().effort[0] == pytest.approx(KT * 0.25), 5.0)
+    count = len(bus.unique())
+    assert bus.probe.wait_until(lambda: len(bus.unique()) >= count + 40, 5.0)    # 0.2 s later: still held
+    assert all(m.effort[0] == pytest.approx(KT * 0.25) for m in bus.unique()[count:])
+
+
+def test_payload_parameter_loads_the_plant(driver):
+    """payload 0.3 kg at the end effector, commands = the nominal (payload-free) G(q): the arm sags."""
+    def nominal(m):
+        return "effort", ROBOT.gravity(np.array(m.position))
+    proc, bus = driver(nominal, mode="lockstep", rate=1000.0, command_timeout=0.5, initial_positions=Q_START,
+                       payload=0.3)
+    q = positions(bus.wait_steps(200)[:200])
+    sag = np.max(np.abs(q[-1] - Q_START))
+    heavy = ROBOT.with_payload(0.3)
+    # first-sample check against the model: q̈(0) = M_p⁻¹ (G(q0) − G_p(q0)) with the payload model
+    ddq0 = heavy.forward_dynamics(np.array(Q_START), np.zeros(4), ROBOT.gravity(np.array(Q_START)))
+    assert q[1] - Q_START == pytest.approx(0.5 * ddq0 * 1e-6, rel=0.02, abs=1e-12)
+    assert sag > 1e-3
