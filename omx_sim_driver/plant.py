@@ -8,7 +8,8 @@ Per period T = 1/rate: the servo gives the joint torque τ_m (ideal: held over T
 electrical state advanced exactly with q̇ held), then `substeps` steps h = T/substeps of classical RK4 on
     M(q) q̈ + C(q, q̇) q̇ + G(q) = τ_m − τ_f(q̇)                     (seed 000 eq. 44, seed 001 eq. 2)
 with τ_m held over each substep; friction τ_f = b q̇ (inside every RK4 stage) + F_c sign(q̇) (held over the
-substep, never reversing the motion) when enabled. Joint limits are inelastic hard stops: after every substep
+substep, never reversing the motion; a joint at rest sticks while |net torque| <= F_c) when enabled.
+Joint limits are inelastic hard stops: after every substep
 q is clamped to [lower, upper] and the outward velocity zeroed; a joint resting on a stop whose acceleration
 points outward is held (q̈ = 0) and the free joints follow the reduced dynamics M_ff q̈_f = (τ − C q̇ − G)_f.
 The whole substep loop runs in one numba kernel over the batch, calling the model's own numba kernel
@@ -112,6 +113,7 @@ def integrate_period(args, scratch, q, dq, tau, damp, h, nsub, lower, upper, vis
     qs, vs, tmp = np.empty(n), np.empty(n), np.empty(n)
     qc, dqc, tauc, ddqc = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     v0 = np.empty(n)
+    stick = np.zeros(n)
     for s in range(nb_arms):
         qa, va = q[s], dq[s]
         for _k in range(nsub):
@@ -120,36 +122,56 @@ def integrate_period(args, scratch, q, dq, tau, damp, h, nsub, lower, upper, vis
                 sgn = 1.0 if va[i] > 0.0 else (-1.0 if va[i] < 0.0 else 0.0)
                 tq[i] = tau[s, i] - coulomb[i] * sgn
                 free[i] = True
-            # joints resting on a stop and pushed outward are held (reduced dynamics of the free ones)
+                stick[i] = 0.0
+            # Joints resting on a stop and pushed outward are held (reduced dynamics of the free ones). A joint
+            # at rest with Coulomb friction: friction opposes the acceleration it would have; if that reverses
+            # the acceleration, static friction holds it (stiction) instead of letting it creep.
             if hold_at_stops:
-                for _it in range(n + 1):    # at most n joints can become held
-                    _stage(qa, va, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k1v)
+                for _it in range(2 * n + 1):    # each joint changes state at most twice
+                    _stage(qa, va, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp,
+                           qc, dqc, tauc, ddqc, k1v)
                     changed = False
                     for i in range(n):
-                        if free[i] and ((qa[i] <= lower[i] and va[i] <= 0.0 and k1v[i] < 0.0)
-                                        or (qa[i] >= upper[i] and va[i] >= 0.0 and k1v[i] > 0.0)):
+                        if not free[i]:
+                            continue
+                        if ((qa[i] <= lower[i] and va[i] <= 0.0 and k1v[i] < 0.0)
+                                or (qa[i] >= upper[i] and va[i] >= 0.0 and k1v[i] > 0.0)):
                             free[i] = False
                             va[i] = 0.0
+                            tq[i] = tau[s, i]
                             changed = True
+                        elif coulomb[i] > 0.0 and va[i] == 0.0:
+                            if stick[i] == 0.0 and k1v[i] != 0.0:      # friction against the tendency
+                                stick[i] = 1.0 if k1v[i] > 0.0 else -1.0
+                                tq[i] = tau[s, i] - coulomb[i] * stick[i]
+                                changed = True
+                            elif stick[i] != 0.0 and k1v[i] * stick[i] <= 0.0:   # cannot break away
+                                free[i] = False
+                                tq[i] = tau[s, i]
+                                changed = True
                     if not changed:
                         break
             else:
-                _stage(qa, va, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k1v)
+                _stage(qa, va, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc,
+                       tauc, ddqc, k1v)
             # classical RK4 on (q, q̇); k1 computed above with the final hold set
             for i in range(n):
                 qs[i] = qa[i] + 0.5 * h * va[i]
                 vs[i] = va[i] + 0.5 * h * k1v[i]
-            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k2v)
+            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc,
+                   ddqc, k2v)
             for i in range(n):
                 k2q = va[i] + 0.5 * h * k1v[i]
                 qs[i] = qa[i] + 0.5 * h * k2q
                 vs[i] = va[i] + 0.5 * h * k2v[i]
-            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k3v)
+            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc,
+                   ddqc, k3v)
             for i in range(n):
                 k3q = va[i] + 0.5 * h * k2v[i]
                 qs[i] = qa[i] + h * k3q
                 vs[i] = va[i] + h * k3v[i]
-            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc, ddqc, k4v)
+            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc,
+                   ddqc, k4v)
             for i in range(n):
                 k2q = va[i] + 0.5 * h * k1v[i]
                 k3q = va[i] + 0.5 * h * k2v[i]

@@ -151,6 +151,24 @@ def test_viscous_and_coulomb_friction_remove_joint1_angular_momentum():
     assert (ROBOT.mass_matrix(free.q) @ free.dq)[0] == pytest.approx(p0, rel=1e-6)
 
 
+@pytest.mark.parametrize("torque, moves", [(0.15, False), (0.30, True)])
+def test_static_friction_holds_a_joint_below_coulomb_and_breaks_away_above(torque, moves):
+    """Joint1 at rest, F_c = 0.221 N·m: 0.15 N·m does not move it at all (no creep); 0.30 N·m starts it with
+    dp1/dt = 0.30 − 0.221 (momentum about the vertical axis, as above)."""
+    q0 = np.array([0.0, 0.3, 0.2, 0.1])
+    plant = make_plant(q0=q0, friction=True)
+    goal = np.array([torque, *ROBOT.gravity(q0)[1:]]) / 1.78
+    plant.step(goal)
+    p1 = (ROBOT.mass_matrix(plant.q) @ plant.dq)[0]
+    if moves:
+        assert p1 / plant.period_s == pytest.approx(torque - XM.coulomb_nm, rel=0.02)
+    else:
+        for _ in range(499):
+            plant.step(goal)
+        assert plant.q[0] == 0.0 and plant.dq[0] == 0.0
+        assert np.max(np.abs(plant.q - q0)) == 0.0              # the others stick too (net torque 0)
+
+
 def test_dc_motor_plant_matches_a_stiff_solver_of_seed_001_eqs_1_2_33():
     """The coupled system L İ + R_a I + K_b q̇ = β(I* − I), M q̈ + C q̇ + G = K_m I, solved independently
     with scipy's Radau (stiff, tight tolerances) on the full state (q, q̇, I)."""
