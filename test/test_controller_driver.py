@@ -5,7 +5,9 @@ independent of machine load); controller `omx_controller`. Times are the driver'
 """
 import math
 import os
+import random
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -32,21 +34,36 @@ STEP = np.array([np.pi / 4, -np.pi / 4, -np.pi / 4, -np.pi / 4])  # seed 000's Ï
 RATE = 4000
 
 
-def start(tmp_path, tag, executable, *args):
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+def start(tmp_path, tag, executable, *args, env=None):
+    env = dict(os.environ if env is None else env, PYTHONUNBUFFERED="1")
     return Proc([str(BIN / executable), *map(str, args)], tmp_path, env, tag)
 
 
+def private_domain():
+    """A ROS domain outside conftest's session range [1, 101]: several developers' test sessions
+    share this host, and a loop that hears another session's driver is not this test's loop."""
+    return random.Random(os.getpid() * 7919 + time.time_ns()).randint(102, 232)
+
+
 def driver_args(rate=RATE, *extra):
+    # command_timeout 2 s: on a loaded machine a late answer must not let the lockstep driver
+    # integrate on with the old command (that would be a slower, different loop)
     return ("--ros-args", "-p", f"rate:={rate}", "-p", "mode:=lockstep", "-p", "motor_model:=ideal",
-            *extra)
+            "-p", "command_timeout:=2.0", *extra)
 
 
 class Loop:
     """Driver + controller + a probe recording joint_states; goals and parameters from the probe."""
 
     def __init__(self, tmp_path, controller_args=(), rate=RATE, goal_first=None):
-        self.probe = Probe("loop_probe")
+        self.domain = private_domain()
+        saved = os.environ["ROS_DOMAIN_ID"]
+        os.environ["ROS_DOMAIN_ID"] = str(self.domain)  # read by the probe's rclpy.init only
+        try:
+            self.probe = Probe("loop_probe")
+        finally:
+            os.environ["ROS_DOMAIN_ID"] = saved
+        self.env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain))
         node = self.probe.node
         self.states = self.probe.collect("joint_states", JointState, 200000)
         self.references = self.probe.collect("reference", JointState, 200000)
@@ -56,12 +73,15 @@ class Loop:
         self.set_client = node.create_client(SetParameters, "/pdgc_controller/set_parameters")
         if goal_first is not None:
             self.goal(goal_first)
-        self.driver = start(tmp_path, "driver", "omx_driver", *driver_args(rate))
+        time.sleep(0.5)  # discovery: nobody else may publish joint_states on this domain
+        if node.count_publishers("joint_states"):
+            pytest.fail(f"ROS domain {self.domain} already has a joint_states publisher")
+        self.driver = start(tmp_path, "driver", "omx_driver", *driver_args(rate), env=self.env)
         # the lockstep driver republishes its first state until answered: once the probe has it,
         # the probe records every later sample
         assert self.probe.wait_until(lambda: len(self.states) > 0, 60.0), self.driver.stderr
         self.controller = start(tmp_path, "controller", "omx_controller", "--ros-args",
-                                *controller_args)
+                                *controller_args, env=self.env)
         assert self.probe.wait_until(lambda: len(self.states) > 10, 60.0), \
             self.driver.stderr + self.controller.stderr
 

@@ -12,9 +12,10 @@ from test_controller_driver import GAINS, ROBOT, Loop
 BIN = Path(sys.executable).parent
 
 
-def omx_goal(*args, timeout=60):
+def omx_goal(*args, timeout=60, loop=None):
+    """Run omx_goal (on the loop's private ROS domain when given)."""
     return subprocess.run([str(BIN / "omx_goal"), *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout)
+                          timeout=timeout, env=loop.env if loop is not None else None)
 
 
 def test_help_lists_the_three_goal_forms():
@@ -59,7 +60,7 @@ def loop(tmp_path_factory):
 
 def test_joint_goal_wait_exits_0_when_settled(loop):
     result = omx_goal("joint", 0.785, -0.785, -0.785, -0.785, "--wait", "--tolerance", 1e-3,
-                      "--timeout", 30)
+                      "--timeout", 30, loop=loop)
     assert result.returncode == 0, result.stderr
     assert "settled" in result.stdout
     _, q, _ = loop.arrays(loop.now() - 0.01)
@@ -68,7 +69,8 @@ def test_joint_goal_wait_exits_0_when_settled(loop):
 
 def test_pose_goal_wait_exits_0_within_1mm(loop):
     target = [0.18, -0.06, 0.12]
-    result = omx_goal("pose", *target, 0.5, "--wait", "--tolerance", 1e-3, "--timeout", 30)
+    result = omx_goal("pose", *target, 0.5, "--wait", "--tolerance", 1e-3, "--timeout", 30,
+                      loop=loop)
     assert result.returncode == 0, result.stderr
     _, q, _ = loop.arrays(loop.now() - 0.01)
     assert np.linalg.norm(ROBOT.fk(q[-1])[0] - np.array(target)) < 1e-3
@@ -76,7 +78,7 @@ def test_pose_goal_wait_exits_0_within_1mm(loop):
 
 def test_trajectory_wait_exits_0_at_the_last_point(loop):
     result = omx_goal("trajectory", "0.5:0.2,0.1,0.1,0.1", "1.0:0.3,-0.2,0.2,0.0", "--wait",
-                      "--timeout", 30)
+                      "--timeout", 30, loop=loop)
     assert result.returncode == 0, result.stderr
     _, q, _ = loop.arrays(loop.now() - 0.01)
     assert np.abs(q[-1] - [0.3, -0.2, 0.2, 0.0]).max() < 1e-3
@@ -87,7 +89,7 @@ def test_wait_times_out_with_exit_1_when_the_arm_cannot_settle(loop):
     loop.set(control_law="pd")
     try:
         result = omx_goal("joint", 0.2, 0.3, 0.2, -0.5, "--wait", "--tolerance", 1e-4,
-                          "--timeout", 6)
+                          "--timeout", 6, loop=loop)
     finally:
         loop.set(control_law="pdgc")
     assert result.returncode == 1
@@ -97,7 +99,8 @@ def test_wait_times_out_with_exit_1_when_the_arm_cannot_settle(loop):
 def test_ctrl_c_while_waiting_stops_cleanly(loop):
     proc = subprocess.Popen([str(BIN / "omx_goal"), "joint", "0.1", "0.1", "0.1", "0.1", "--wait",
                              "--tolerance", "1e-12", "--timeout", "60"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=loop.env)
     time.sleep(4.0)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=20)
