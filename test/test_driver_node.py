@@ -465,3 +465,11 @@ def test_payload_parameter_loads_the_plant(driver):
     ddq0 = heavy.forward_dynamics(np.array(Q_START), np.zeros(4), ROBOT.gravity(np.array(Q_START)))
     assert q[1] - Q_START == pytest.approx(0.5 * ddq0 * 1e-6, rel=0.02, abs=1e-12)
     assert sag > 1e-3
+
+
+def test_realtime_priority_is_applied_or_reported_refused(driver):
+    proc, bus = driver(None, mode="realtime", rate=500.0, realtime_priority=10, diagnostics_rate=10.0)
+    d = bus.diag(lambda d: "realtime_priority" in d["omx_driver: bus"])
+    status = d["omx_driver: bus"]["realtime_priority"]
+    assert status.startswith("10 (SCHED_FIFO") or "refused" in status, status
+    assert bus.probe.wait_until(lambda: len(bus.unique()) >= 100, 5.0)      # and it keeps publishing
