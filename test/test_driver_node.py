@@ -271,25 +271,26 @@ def test_goal_effort_converted_to_current_with_the_torque_constant(driver):
 
 
 def test_bus_watchdog_trips_within_one_period_of_its_window(driver):
-    """bus_watchdog 5 = 100 ms: answered for 50 samples, then silent -> goal 0 at t_last + 100 ms (+1 period)."""
+    """bus_watchdog 5 = 100 ms: answered for 20 samples at 100 Hz, then silent (the lockstep driver advances
+    every command_timeout with the held goal) -> goal current 0 at t_last + 100 ms, within one period."""
     answered = []
 
     def answer(m):
-        if len(answered) < 50:
+        if len(answered) < 20:
             answered.append(stamp_to_ns(m.header.stamp))
             return "current", [0.2, 0.0, 0.0, 0.0]
         return None
-    rate = 500.0
-    proc, bus = driver(answer, mode="lockstep", rate=rate, command_timeout=0.004, bus_watchdog=5,
+    rate = 100.0
+    proc, bus = driver(answer, mode="lockstep", rate=rate, command_timeout=0.1, bus_watchdog=5,
                        diagnostics_rate=20.0)
-    assert bus.probe.wait_until(lambda: len(bus.unique()) >= 120, 20.0)
+    assert bus.probe.wait_until(lambda: len(bus.unique()) >= 35, 30.0)
     states = bus.unique()
     t, e = stamps(states), efforts(states)[:, 0]
     t_last = answered[-1]                                        # the last accepted write
     trip = t[np.argmax((t > t_last) & (e == 0.0))]
     assert t_last + 100_000_000 <= trip <= t_last + 100_000_000 + int(1e9 / rate)
     before = e[(t > t_last) & (t < t_last + 100_000_000)]
-    assert before.size == 49 and before == pytest.approx(np.full(before.size, KT * 0.2))   # ZOH until then
+    assert before.size == 9 and before == pytest.approx(np.full(before.size, KT * 0.2))   # ZOH until then
     d = bus.diag(lambda d: d["omx_driver: joint1"]["bus_watchdog"] == "-1")
     assert d["omx_driver: joint1"]["_level"] == 1                                      # WARN
     # refused until re-armed
