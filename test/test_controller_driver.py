@@ -72,7 +72,7 @@ class Loop:
         self.trajectory_pub = node.create_publisher(JointTrajectory, "trajectory", LATCHED_QOS)
         self.set_client = node.create_client(SetParameters, "/pdgc_controller/set_parameters")
         if goal_first is not None:
-            self.goal(goal_first)
+            self.goal(goal_first, wait=False)
         time.sleep(0.5)  # discovery: nobody else may publish joint_states on this domain
         if node.count_publishers("joint_states"):
             pytest.fail(f"ROS domain {self.domain} already has a joint_states publisher")
@@ -90,10 +90,21 @@ class Loop:
         self.probe.close()
         return codes
 
-    def goal(self, q):
-        self.goal_pub.publish(joint_state(NAMES, 0, position=np.asarray(q, dtype=float)))
+    def goal(self, q, wait=True):
+        """Publish a joint goal; with `wait`, return once the controller's θd has reached it
+        (at once for a step), so sim-time budgets start when the controller has the goal."""
+        q = np.asarray(q, dtype=float)
+        self.goal_pub.publish(joint_state(NAMES, 0, position=q))
+        if wait:
+            self.wait_reference(q)
 
-    def pose(self, position, pitch):
+    def wait_reference(self, q, timeout=60.0):
+        assert self.probe.wait_until(
+            lambda: len(self.references) > 0
+            and np.abs(np.array(self.references[-1].position) - q).max() < 1e-9, timeout), \
+            self.controller.stderr[-2000:]
+
+    def pose(self, position, pitch, wait=True):
         msg = PoseStamped()
         msg.header.frame_id = "world"
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, position)
@@ -103,6 +114,8 @@ class Loop:
         o = msg.pose.orientation
         o.w, o.x, o.y, o.z = cy * cp, -sy * sp, cy * sp, sy * cp
         self.pose_pub.publish(msg)
+        if wait:
+            self.wait_reference(ROBOT.ik(np.asarray(position, dtype=float), pitch, elbow="up"))
 
     def set(self, **values):
         assert self.set_client.wait_for_service(timeout_sec=10.0)
@@ -227,16 +240,17 @@ def tracking_error(loop, law, q_from, q_to, duration):
     loop.settle(0.8)
     loop.set(control_law=law, goal_duration=duration)
     t_start = loop.now()
-    loop.goal(q_to)
-    loop.run_for(duration + 0.3)
+    loop.goal(q_to, wait=False)
+    loop.run_for(duration)
+    assert loop.probe.wait_until(  # the move is over once θd rests at q_to
+        lambda: np.abs(np.array(loop.references[-1].position) - q_to).max() < 1e-12, 60.0)
+    loop.run_for(0.05)
     measured = {stamp_to_ns(m.header.stamp): np.array(m.position) for m in list(loop.states)
                 if stamp_to_ns(m.header.stamp) * 1e-9 >= t_start}
     errors = [np.abs(np.array(r.position) - measured[stamp]).max()
               for r in list(loop.references)
               if (stamp := stamp_to_ns(r.header.stamp)) in measured]
     assert len(errors) > 0.5 * len(measured)  # the probe saw most references
-    reached = [np.abs(np.array(r.position) - q_to).max() for r in list(loop.references)[-10:]]
-    assert max(reached) < 1e-9  # the reference did go all the way
     return float(max(errors))
 
 
@@ -294,7 +308,7 @@ def test_goal_pose_settles_within_1mm_by_fk_and_unreachable_pose_keeps_the_arm(l
     position, reached_pitch = ROBOT.fk(q)
     assert np.linalg.norm(position - target) < 1e-3
     assert reached_pitch == pytest.approx(pitch, abs=1e-3)
-    loop.pose(np.array([0.5, 0.0, 0.3]), 0.0)  # 0.5 m: beyond the arm's reach
+    loop.pose(np.array([0.5, 0.0, 0.3]), 0.0, wait=False)  # 0.5 m: beyond the arm's reach
     assert loop.controller.wait_for_output("goal_pose refused: target out of reach", 5.0,
                                            stream="stderr")
     q_after, _ = loop.settle(0.5)
