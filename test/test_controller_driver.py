@@ -225,6 +225,7 @@ def test_pd_settles_where_kp_e_equals_gravity(loop):
     theta = fsolve(lambda th: ISE_KP * (target - th) - ROBOT.gravity(th), target)
     predicted = target - theta
     measured = target - q
+    print("pd equilibrium error, rad: predicted", predicted, "measured", measured)
     assert np.abs(predicted[1:]).min() > 0.003  # gravity really bends joints 2-4
     for i in range(1, 4):
         assert measured[i] == pytest.approx(predicted[i], rel=0.05), (i, measured, predicted)

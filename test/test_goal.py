@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 from test_controller_driver import GAINS, ROBOT, Loop
 
+from omx_control.nodes import goal as goal_cli
+
 BIN = Path(sys.executable).parent
 
 
@@ -35,12 +37,20 @@ def test_help_lists_the_three_goal_forms():
     (("joint", 0, 0, 0, 0, "--tolerance", "-1"), "--tolerance -1.0: expected > 0"),
     (("spin", 1), "invalid choice: 'spin'"),
 ])
-def test_bad_input_exits_2_with_one_line(args, message):
-    result = omx_goal(*args)
+def test_bad_input_exits_2_with_one_line(args, message, capsys):
+    """Checked before any ROS start-up (in-process here: main() exits before rclpy.init)."""
+    with pytest.raises(SystemExit) as stop:
+        goal_cli.main([str(a) for a in args])
+    assert stop.value.code == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("omx_goal: error:") and message in lines[0], lines
+
+
+def test_bad_input_as_a_process_prints_one_line_and_exits_2():
+    result = omx_goal("joint", 0.1, 0.2, 0.3)
     assert result.returncode == 2
-    lines = [line for line in result.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("omx_goal: error:") and message in lines[0], \
-        result.stderr
+    assert result.stderr.strip() == ("omx_goal: error: 3 joint angles given, expected 4 "
+                                     "(joint1, joint2, joint3, joint4)")
 
 
 def test_no_controller_times_out_with_exit_1():
