@@ -9,7 +9,7 @@
    against a bare 1 kHz EventsExecutor timer process measured the same way.
 Prints figures and ratios; no asserts on time. Every process started is stopped.
 
-    .venv/bin/python bench/bench_driver.py [--steps 5000] [--realtime-seconds 60]
+    .venv/bin/python bench/bench_driver.py [--steps 5000] [--realtime-seconds 60] [--no-realtime]
 """
 from __future__ import annotations
 
@@ -194,6 +194,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="lockstep steps per measurement (default 5000)")
     parser.add_argument("--realtime-seconds", type=float, default=60.0, help="realtime run length, s (default 60)")
+    parser.add_argument("--no-realtime", action="store_true", help="skip the realtime measurements")
     parser.add_argument("--timer-baseline", type=float, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.timer_baseline is not None:
@@ -208,6 +209,8 @@ def main(argv=None) -> int:
             per_s = lockstep_rate(h, args.steps, rate)
             print(f"lockstep {rate / 1000:.0f} kHz closed loop: {per_s:8.0f} steps/s = {per_s / rate:5.2f}x real time "
                   f"({per_s / echo:.2f} of the echo baseline){'  [target >= 2x]' if rate == 1000.0 else ''}")
+        if args.no_realtime:
+            return 0
         base_seconds = min(args.realtime_seconds, 10.0)
         child = subprocess.run([sys.executable, __file__, "--timer-baseline", str(base_seconds)], capture_output=True,
                                text=True, timeout=base_seconds + 60, env=dict(os.environ, PYTHONPATH=str(REPO)))

@@ -61,6 +61,8 @@ class DriverNode(Node):
     def on_spin(self) -> None:
         """Called by run_node after every spin_once: starts the realtime clock once the executor has spun a
         few times (its start-up holds the GIL for tens of ms, which would count as missed periods)."""
+        if self.loop is not None and self.loop.error is not None:
+            raise self.loop.error        # the period thread died: fail loudly like any callback would
         if self.core.lockstep or self.loop is not None:
             return
         self._spins = getattr(self, "_spins", 0) + 1
@@ -232,6 +234,7 @@ class RealtimeLoop(threading.Thread):
         self.priority_status = "0 (normal scheduling)"
         self._halt = threading.Event()
         self.main_tid = threading.get_native_id()
+        self.error = None
         sys.setswitchinterval(2e-4)      # a woken period thread gets the GIL within 0.2 ms
 
     def run(self) -> None:
@@ -245,11 +248,14 @@ class RealtimeLoop(threading.Thread):
             except (OSError, AttributeError) as exc:
                 self.priority_status = f"{self.priority} refused ({exc}): normal scheduling"
         sched, node, period = self.node.scheduler, self.node, self.node.core.period_ns
-        while not self._halt.is_set():
-            delay = sched.start_ns + (sched.done + 1) * period - time.monotonic_ns()
-            if delay > 0:
-                time.sleep(delay * 1e-9)
-            node.on_tick(time.monotonic_ns())
+        try:
+            while not self._halt.is_set():
+                delay = sched.start_ns + (sched.done + 1) * period - time.monotonic_ns()
+                if delay > 0:
+                    time.sleep(delay * 1e-9)
+                node.on_tick(time.monotonic_ns())
+        except Exception as exc:  # noqa: BLE001 - a bug: re-raised on the executor thread by on_spin
+            self.error = exc
 
     def stop(self) -> None:
         self._halt.set()
