@@ -190,7 +190,7 @@ class DriverNode(Node):
     def publish_diagnostics(self) -> None:
         array = DiagnosticArray()
         with self.lock:
-            array.header.stamp = ns_stamp(self.core.stamp_ns)
+            array.header.stamp = runtime.ns_to_stamp(self.core.stamp_ns)
             servos, info = self.core.servo_status(), self.core.driver_status()
             if self.scheduler is not None:
                 info.update(self.scheduler.stats())
@@ -261,10 +261,6 @@ class RealtimeLoop(threading.Thread):
         self._halt.set()
         if self.is_alive() and threading.current_thread() is not self:
             self.join(timeout=2.0)
-
-
-def ns_stamp(ns: int):
-    return runtime.ns_to_stamp(ns)
 
 
 def main(args=None) -> None:

@@ -1,7 +1,7 @@
 """DYNAMIXEL XM430-W350-T in current-control mode (Operating Mode 0), vectorised over joints.
 
-Pure numpy + one numba element loop (no ROS). Every array of servo state has shape `shape` = (n,) for one arm or (B, n) for a batch
-of B independent arms (the GA tuner). SI units inside (A, N·m, rad, rad/s, s); the control table's raw
+Pure numpy + one numba element loop (no ROS). Every array of servo state has shape `shape` = (n,) for one
+arm or (B, n) for a batch of B independent arms (the GA tuner). SI units inside (A, N·m, rad, rad/s, s); the control table's raw
 units (2.69 mA, 4096 pulse/rev, 0.229 rpm, 20 ms) appear only in `RawUnits`, the one place they are
 converted.
 
@@ -520,10 +520,6 @@ class ServoBank:
             self.present_current_a = np.where(over, 0.0, self.present_current_a)
 
     # ---------------------------------------------------------------------------------------- reporting
-    def friction_torque(self, velocity_rad_s) -> np.ndarray:
-        """Viscous + Coulomb friction torque opposing q̇ (N·m) from the servo config (used when enabled)."""
-        return self.viscous_nm_s_per_rad * velocity_rad_s + self.coulomb_nm * np.sign(velocity_rad_s)
-
     def report(self, position_rad, velocity_rad_s):
         """(position rad, velocity rad/s, present current A, effort N·m) as the servo reports them:
         at the servo's resolutions when `quantize`, else exact. Effort = k_t × present current."""
