@@ -47,16 +47,17 @@ class ControllerProbe(Probe):
     """conftest's Probe plus what these tests need: a fake driver publishing joint_states with
     chosen stamps, goal publishers, the controller's outputs collected, parameter sets."""
 
-    def __init__(self):
+    def __init__(self, namespace=""):
         super().__init__("controller_probe")
         node = self.node
-        self.states = node.create_publisher(JointState, "joint_states", SENSOR_QOS)
-        self.goal = node.create_publisher(JointState, "goal", LATCHED_QOS)
-        self.goal_pose = node.create_publisher(PoseStamped, "goal_pose", LATCHED_QOS)
-        self.trajectory = node.create_publisher(JointTrajectory, "trajectory", LATCHED_QOS)
-        self.received = {topic: self.collect(topic, JointState, 1000)
+        ns = namespace.rstrip("/")
+        self.states = node.create_publisher(JointState, f"{ns}/joint_states", SENSOR_QOS)
+        self.goal = node.create_publisher(JointState, f"{ns}/goal", LATCHED_QOS)
+        self.goal_pose = node.create_publisher(PoseStamped, f"{ns}/goal_pose", LATCHED_QOS)
+        self.trajectory = node.create_publisher(JointTrajectory, f"{ns}/trajectory", LATCHED_QOS)
+        self.received = {topic: self.collect(f"{ns}/{topic}", JointState, 1000)
                          for topic in ("goal_current", "goal_effort", "reference")}
-        self.set_client = node.create_client(SetParameters, "/pdgc_controller/set_parameters")
+        self.set_client = node.create_client(SetParameters, f"{ns}/pdgc_controller/set_parameters")
 
     def spin(self, seconds):
         import time
@@ -271,14 +272,16 @@ def test_pd_desired_gravity_below_the_seed001_bound_warns_with_the_bound(probe, 
 
 
 def test_stale_states_stop_commands_and_fresh_ones_resume_bumplessly(probe, controller):
-    """A state stamped 1 s ago (> stale_timeout 0.3 s) is not answered; the first fresh state then
-    holds its own measured position: u = G(θ) with no jump towards the old goal."""
+    """A state stamped 1 s ago (> stale_timeout 0.3 s) is not answered; the first fresh state,
+    0.4 s of sample time later, holds its own measured position: u = G(θ), no jump towards the
+    old goal."""
     assert probe.set_parameters(stale_timeout=0.3)[0].successful
     probe.goal.publish(joint_state(NAMES, probe.now_ns(), position=[0.2, 0.2, 0.2, 0.2]))
     assert wait_for_log(controller, "goal [0.2 0.2 0.2 0.2] accepted", timeout=5.0)
     old = probe.exchange(np.zeros(4), stamp_ns=probe.now_ns() - 1_000_000_000, timeout=0.5)
     assert old is None
     assert wait_for_log(controller, "commanding stopped", timeout=3.0)
+    probe.spin(0.4)  # the arm would have run 0.4 s (> stale_timeout) without our commands
     q_back = np.array([0.05, -0.1, 0.1, 0.0])
     msg = probe.exchange(q_back)
     assert msg is not None
@@ -293,7 +296,7 @@ def test_stale_states_stop_commands_and_fresh_ones_resume_bumplessly(probe, cont
 
 
 def test_sigint_stops_the_controller_with_status_0(launch):
-    proc = launch("omx_controller", "--ros-args", "-r", "__node:=pdgc_controller_sigint")
+    proc = launch("omx_controller", "--ros-args", "-r", "__ns:=/sigint")
     assert wait_for_log(proc, "ready", 30.0), proc.stderr
     assert proc.stop() == 0
     assert "Traceback" not in proc.stderr
@@ -310,3 +313,31 @@ def test_bad_start_parameters_exit_2_with_one_line(tmp_path, argument, message):
     assert result.returncode == 2
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and message in lines[0], result.stderr
+
+
+def test_stalled_lockstep_driver_resumes_with_the_goal_kept(launch):
+    """Stamps on another clock (a lockstep driver's sim time from 0) are not compared with ours;
+    a wall-clock silence > stale_timeout stops the commands, but when the samples resume with the
+    sample clock one period later, nothing has moved: the goal is kept, not dropped."""
+    # own namespace: the module's controller is running on the plain topics (a params file keyed
+    # `pdgc_controller:` does not reach /stall/pdgc_controller, so the gains go on the command line)
+    proc = launch("omx_controller", "--ros-args", "-r", "__ns:=/stall", "-p", "stale_timeout:=0.3",
+                  "-p", "kp:=[27.2611, 27.9522, 19.1607, 21.2494]",
+                  "-p", "kd:=[1.1672, 1.0416, 1.2212, 0.4937]")
+    probe = ControllerProbe("/stall")
+    try:
+        assert wait_for_log(proc, "ready", 30.0), proc.stderr
+        assert probe.wait_for_subscribers(probe.states, timeout=20.0)
+        period = 250_000
+        assert probe.exchange(np.zeros(4), stamp_ns=0) is not None
+        probe.goal.publish(joint_state(NAMES, 0, position=[0.2, 0.2, 0.2, 0.2]))
+        assert wait_for_log(proc, "goal [0.2 0.2 0.2 0.2] accepted", timeout=5.0), proc.stderr
+        assert probe.exchange(np.zeros(4), stamp_ns=period) is not None
+        assert wait_for_log(proc, "commanding stopped", timeout=3.0)  # wall-clock silence
+        msg = probe.exchange(np.zeros(4), stamp_ns=2 * period)
+        kp = np.array([27.2611, 27.9522, 19.1607, 21.2494])
+        expected = np.clip(ROBOT.gravity(np.zeros(4)) + kp * 0.2, -4, 4)
+        assert np.array(msg.effort) * KT == pytest.approx(expected, abs=1e-9)
+        assert wait_for_log(proc, "keeping the goal", timeout=3.0), proc.stderr
+    finally:
+        probe.close()

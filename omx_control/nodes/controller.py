@@ -9,9 +9,9 @@ converts messages, keeps the parameters and logs (never from inside the per-samp
 Goals: `goal` (JointState positions, rad), `goal_pose` (PoseStamped in frame `world`: position in
 m, pitch from the orientation, seed 000 IK), `trajectory` (JointTrajectory). Until the first goal
 the first measured position is held. Bad goals are refused with one log line; the current goal
-stays. joint_states older than `stale_timeout` stop the commands (logged once); when fresh states
-return the controller holds the position measured then (bumpless: u = G(θ) − Kd θ̇ for pdgc) and
-waits for a new goal.
+stays. joint_states older than `stale_timeout` (or none for that long) stop the commands (logged
+once); when fresh states return after more than `stale_timeout` of sample time the controller
+holds the position measured then (bumpless: u = G(θ) − Kd θ̇ for pdgc) and waits for a new goal.
 """
 from __future__ import annotations
 
@@ -261,8 +261,10 @@ class Controller(Node):
 
     def _fresh(self, q, stamp_ns):
         """Bookkeeping of one valid sample: False if it is stale (not to be answered). The first
-        sample starts the clock and the hold; the first fresh one after stale ones holds its own
-        position (bumpless resume) unless a goal came meanwhile. Log lines go to the timer."""
+        sample starts the clock and the hold. The first fresh one after stale ones holds its own
+        position (bumpless resume: the arm ran without our commands for more than stale_timeout of
+        sample time) unless a goal came meanwhile or the sample clock hardly advanced (a stalled
+        lockstep driver: nothing moved). Log lines go to the timer."""
         self._last_arrival = time.monotonic()
         if self._epoch_ns is None:
             self._start(q, stamp_ns)
@@ -276,10 +278,15 @@ class Controller(Node):
             return False
         if self._stale:
             self._stale = False
+            t = (stamp_ns - self._epoch_ns) * 1e-9
             if self._goal_while_stale:
                 what = "tracking the goal received meanwhile"
+            elif t - self._t_last <= self.stale_timeout:
+                # the sample clock barely moved (e.g. a lockstep driver that stalled): the arm has
+                # not run uncontrolled, so the goal stays
+                what = f"sample time advanced only {t - self._t_last:.3f} s: keeping the goal"
             else:
-                self.schedule.hold(q, (stamp_ns - self._epoch_ns) * 1e-9)
+                self.schedule.hold(q, t)
                 what = "holding the measured position until a new goal"
             self._goal_while_stale = False
             self._events.append(("info", "fresh joint_states again after "
