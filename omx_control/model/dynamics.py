@@ -10,11 +10,24 @@
   chain ∂e_j/∂q_k = e_k × e_j (k < j) and ∂c_i/∂q_k = e_k × (c_i − o_k) (k ≤ i), so every column of N_i and W_i
   and every rotated inertia has a closed-form derivative. With this C, Ḃ − 2C is skew-symmetric (eq. 50).
 * G from eq. (47): G = ∂V/∂q with V = −Σ_i m_i gᵀ c_i (eq. 41), i.e. G = −Σ_i m_i N_iᵀ g, and its Jacobian
-  ∂G/∂q (used by the gain bounds of seed 001 eq. 23) from the same derivatives of N_i.
+  ∂G/∂q (used by the gain bounds of seed 000's companion seed 001, eq. 23) from the same derivatives of N_i.
 
-The kernels are numba-compiled and work on one configuration; the `*_batch` kernels loop them over a leading
-batch axis (tuner rollouts, benchmarks). `RobotModel` (robot.py) is the public face; the free functions here take
-the packed `Chain` arrays. q in rad, q̇ in rad/s, torques in N·m, B in kg·m².
+Lane layout (the one implementation): the kernels work on a *chunk* of L configurations at once. Every
+intermediate quantity carries a trailing lane axis (e: (n, 3, L), N_i: (n, 3, n, L), ∂B/∂q: (n, n, n, L), ...)
+and every arithmetic statement is an innermost `for l in range(L)` over contiguous memory, so LLVM turns it
+into SIMD instructions (AVX-512: 8 lanes per instruction). The lane kernels are compiled with LLVM `noalias`
+array arguments (_NoAliasCompiler), without which no lane loop vectorises. L = len(lanes), the lane marker
+ws[0] of a workspace, compiles two ways from the same source:
+* an array (`lane_marker(N)`, `make_lane_workspace`): L known at run time, LANES = 32 for batches; the lane
+  loops vectorise (a constant L would be unrolled into scalar code instead);
+* the tuple ONE_LANE (`make_workspace`): L = 1 known at compile time, every lane loop disappears and the
+  code is as compact as scalar code — one configuration per call (controllers, the plant's RK4 stages).
+Per lane the arithmetic is the same sequence of IEEE operations whatever L (no fastmath, no FMA contraction,
+scalar libm sin/cos), so a lone configuration and the same one inside a batch give bit-identical results.
+Batches are cut into chunks of L, the last one padded by repeating its last sample.
+
+`RobotModel` (robot.py) is the public face; the free functions here take the packed `Chain` arrays.
+q in rad, q̇ in rad/s, torques in N·m, B in kg·m².
 """
 from __future__ import annotations
 
@@ -24,41 +37,73 @@ import numpy as np
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
 
+class _NoAliasCompiler(nb.core.compiler.Compiler):
+    """numba's default pipeline, with the array arguments declared non-overlapping (LLVM `noalias`, numba's
+    own `noalias` flag, otherwise set only by parfors). Without it LLVM must assume that writing jv may change e
+    and leaves the lane loops scalar. Used only by the internal lane kernels, whose array arguments are distinct
+    arrays of one workspace (the outputs) and read-only inputs (chain constants)."""
+
+    def define_pipelines(self):
+        self.state.flags.noalias = True
+        return super().define_pipelines()
+
+
+_LANE = dict(_JIT, pipeline_class=_NoAliasCompiler)
+
+LANES = 32  # batch chunk width (the vectorised main loop is 8 lanes x 4)
+
+
+@nb.njit(**_JIT)
+def _workspace(n, lanes):
+    """Scratch arrays for a chunk of L = len(lanes) configurations (kernels never allocate in their loops)."""
+    L = len(lanes)
+    return (lanes,                        # 0 lane marker, L = len(ws[0]): a tuple (L fixed at compile time) or an array
+            np.empty((n, 3, L)),          # 1 e: joint axes, world
+            np.empty((n, 3, L)),          # 2 o: joint origins, world
+            np.empty((n, 3, L)),          # 3 c: link COMs, world
+            np.empty((n, 3, 3, L)),       # 4 iw: link inertias about the COM, world
+            np.empty((n, 3, n, L)),       # 5 jv: COM Jacobians N_i (seed 000 eq. 26), columns j <= i
+            np.empty((n, 3, n, L)),       # 6 pw: iw_i e_j (inertia times the angular Jacobian columns, eq. 33)
+            np.zeros((n, n, n, L)),       # 7 db: db[k] = dB/dq_k (entries with k <= min(a, b) stay 0)
+            np.empty((3, n, L)),          # 8 dv: dN_i/dq_k
+            np.empty((n, 3, L)),          # 9 wk: e_k x e_j
+            np.empty((n, n, L)),          # 10 Cholesky factor / Coriolis scratch
+            np.empty((n, L)),             # 11 right-hand side
+            np.empty((n, L)),             # 12 forward substitution
+            np.empty((3, 3, L)),          # 13 link rotation
+            np.empty((3, 3, L)),          # 14 joint frame rotation
+            np.empty((3, 3, L)),          # 15 joint rotation (general axis)
+            np.empty((2, L)),             # 16 cos, sin of the joint angle
+            np.empty((n, L)),             # 17 q chunk
+            np.empty((n, L)),             # 18 dq chunk
+            np.empty((n, L)),             # 19 tau chunk
+            np.empty((n, L), dtype=np.bool_),   # 20 free chunk
+            np.empty((n, n, L)),          # 21 B chunk
+            np.empty((n, n, L)),          # 22 C chunk
+            np.empty((n, L)),             # 23 G chunk
+            np.empty((n, n, L)),          # 24 dG/dq chunk
+            np.empty((n, L)))             # 25 ddq chunk
+
+
+ONE_LANE = (0.0,)   # lane marker of one configuration: L = 1 known at compile time (compact scalar code)
+
+
+def lane_marker(num):
+    """Lane marker for a batch of num configurations: an array of LANES, or of num rounded up to a multiple
+    of 8 if smaller (L known at run time: vectorised code)."""
+    return np.empty(min(LANES, -(-num // 8) * 8))
+
+
 @nb.njit(**_JIT)
 def make_workspace(n):
-    """Scratch arrays for one configuration of an n-joint chain (kernels never allocate in their loops)."""
-    return (np.empty((n, 3)),      # 0 e: joint axes, world
-            np.empty((n, 3)),      # 1 o: joint origins, world
-            np.empty((n, 3)),      # 2 c: link COMs, world
-            np.empty((n, 3, 3)),   # 3 iw: link inertias about the COM, world
-            np.empty((n, 3, n)),   # 4 jv: COM Jacobians N_i (seed 000 eq. 26)
-            np.empty((n, 3, n)),   # 5 pw: iw_i e_j (inertia times the angular Jacobian columns, eq. 33)
-            np.empty((n, n, n)),   # 6 db: db[k] = dB/dq_k
-            np.empty((3, n)),      # 7 dv: dN_i/dq_k
-            np.empty((n, 3)),      # 8 wk: e_k x e_j
-            np.empty((n, n)),      # 9 Cholesky factor / Coriolis scratch
-            np.empty(n),           # 10 right-hand side
-            np.empty(n),           # 11 forward substitution
-            np.empty((3, 3)),      # 12 link rotation
-            np.empty((3, 3)),      # 13 joint frame rotation
-            np.empty((3, 3)),      # 14 joint rotation
-            np.empty(n, dtype=np.int64))   # 15 free-joint index
+    """Workspace for one configuration (L = 1) of an n-joint chain: `forward_dynamics`, the plant's RK4 stages."""
+    return _workspace(n, ONE_LANE)
 
 
 @nb.njit(**_JIT)
-def _axis_rotation(u, angle, out):
-    """Rodrigues: rotation by `angle` rad about the unit vector u."""
-    c, s = np.cos(angle), np.sin(angle)
-    v = 1.0 - c
-    out[0, 0] = c + u[0] * u[0] * v
-    out[0, 1] = u[0] * u[1] * v - u[2] * s
-    out[0, 2] = u[0] * u[2] * v + u[1] * s
-    out[1, 0] = u[1] * u[0] * v + u[2] * s
-    out[1, 1] = c + u[1] * u[1] * v
-    out[1, 2] = u[1] * u[2] * v - u[0] * s
-    out[2, 0] = u[2] * u[0] * v - u[1] * s
-    out[2, 1] = u[2] * u[1] * v + u[0] * s
-    out[2, 2] = c + u[2] * u[2] * v
+def make_lane_workspace(n):
+    """Workspace for chunks of LANES configurations (L known at run time): `forward_dynamics_many`."""
+    return _workspace(n, np.empty(LANES))
 
 
 # Joint kinds (Chain.joint_kind): axis code 0/1/2 = ±x/±y/±z of the joint frame (sign in JOINT_NEGATIVE), 3 = any
@@ -69,317 +114,472 @@ JOINT_NEGATIVE = 4
 JOINT_ROTATED = 8
 
 
-@nb.njit(**_JIT)
-def _frames(q, kind, joint_xyz, joint_rot, axis, com, inertia, ws):
-    """World-frame kinematics of every link (seed 000 eqs. 27-32 for any axes): fills ws e, o, c, iw and leaves
-    the last link's rotation in ws[12]. The last link's origin is o[n-1]."""
-    e, o, c, iw, r, rj, rq = ws[0], ws[1], ws[2], ws[3], ws[12], ws[13], ws[14]
+@nb.njit(**_LANE)
+def _axis_rotation(lanes, u, q, rq):
+    """Rodrigues, per lane: rq[:, :, l] = rotation by q[l] rad about the unit vector u."""
+    for l in range(len(lanes)):
+        c, s = np.cos(q[l]), np.sin(q[l])
+        v = 1.0 - c
+        rq[0, 0, l] = c + u[0] * u[0] * v
+        rq[0, 1, l] = u[0] * u[1] * v - u[2] * s
+        rq[0, 2, l] = u[0] * u[2] * v + u[1] * s
+        rq[1, 0, l] = u[1] * u[0] * v + u[2] * s
+        rq[1, 1, l] = c + u[1] * u[1] * v
+        rq[1, 2, l] = u[1] * u[2] * v - u[0] * s
+        rq[2, 0, l] = u[2] * u[0] * v - u[1] * s
+        rq[2, 1, l] = u[2] * u[1] * v + u[0] * s
+        rq[2, 2, l] = c + u[2] * u[2] * v
+
+
+@nb.njit(**_LANE)
+def _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, q, e, o, c, iw, r, rj, rq, cs):
+    """World-frame kinematics of every link of the chunk q (n, L) (seed 000 eqs. 27-32 for any axes): fills e, o,
+    c, iw and leaves the last link's rotation in r (3, 3, L); rj, rq, cs are scratch. The last link's origin is
+    o[n-1]."""
+    L = len(lanes)
     n = q.shape[0]
-    r[:] = 0.0
-    r[0, 0] = r[1, 1] = r[2, 2] = 1.0
-    px = py = pz = 0.0
     for i in range(n):
         jx, jy, jz = joint_xyz[i, 0], joint_xyz[i, 1], joint_xyz[i, 2]
-        px, py, pz = (px + r[0, 0] * jx + r[0, 1] * jy + r[0, 2] * jz,
-                      py + r[1, 0] * jx + r[1, 1] * jy + r[1, 2] * jz,
-                      pz + r[2, 0] * jx + r[2, 1] * jy + r[2, 2] * jz)
-        o[i, 0], o[i, 1], o[i, 2] = px, py, pz
         k = kind[i]
-        if k & JOINT_ROTATED:
-            for a in range(3):
-                for b in range(3):
-                    rj[a, b] = (r[a, 0] * joint_rot[i, 0, b] + r[a, 1] * joint_rot[i, 1, b]
-                                + r[a, 2] * joint_rot[i, 2, b])
-        else:
-            for a in range(3):
-                rj[a, 0], rj[a, 1], rj[a, 2] = r[a, 0], r[a, 1], r[a, 2]
         code = k & 3
-        if code == AXIS_GENERAL:
-            for a in range(3):
-                e[i, a] = rj[a, 0] * axis[i, 0] + rj[a, 1] * axis[i, 1] + rj[a, 2] * axis[i, 2]
-            _axis_rotation(axis[i], q[i], rq)
-            for a in range(3):
-                for b in range(3):
-                    r[a, b] = rj[a, 0] * rq[0, b] + rj[a, 1] * rq[1, b] + rj[a, 2] * rq[2, b]
+        sign = -1.0 if k & JOINT_NEGATIVE else 1.0
+        # origin o_i and joint frame rj (parent rotation r times the joint's fixed rotation)
+        if i == 0:
+            for l in range(L):
+                for a in range(3):
+                    o[0, a, l] = joint_xyz[0, a]
+                    for b in range(3):
+                        rj[a, b, l] = joint_rot[0, a, b]
+        elif k & JOINT_ROTATED:
+            for l in range(L):
+                for a in range(3):
+                    o[i, a, l] = o[i - 1, a, l] + (r[a, 0, l] * jx + r[a, 1, l] * jy + r[a, 2, l] * jz)
+                    for b in range(3):
+                        rj[a, b, l] = (r[a, 0, l] * joint_rot[i, 0, b] + r[a, 1, l] * joint_rot[i, 1, b]
+                                       + r[a, 2, l] * joint_rot[i, 2, b])
         else:
-            # rotation about a coordinate axis: the other two columns turn in their plane, column `code` stays
-            sign = -1.0 if k & JOINT_NEGATIVE else 1.0
-            cq, sq = np.cos(q[i]), sign * np.sin(q[i])
+            for l in range(L):
+                for a in range(3):
+                    o[i, a, l] = o[i - 1, a, l] + (r[a, 0, l] * jx + r[a, 1, l] * jy + r[a, 2, l] * jz)
+                    for b in range(3):
+                        rj[a, b, l] = r[a, b, l]
+        # axis e_i and link rotation r = rj · rotation(q_i about the axis)
+        if code == AXIS_GENERAL:
+            _axis_rotation(lanes, axis[i], q[i], rq)
+            for l in range(L):
+                for a in range(3):
+                    e[i, a, l] = rj[a, 0, l] * axis[i, 0] + rj[a, 1, l] * axis[i, 1] + rj[a, 2, l] * axis[i, 2]
+                    for b in range(3):
+                        r[a, b, l] = rj[a, 0, l] * rq[0, b, l] + rj[a, 1, l] * rq[1, b, l] + rj[a, 2, l] * rq[2, b, l]
+        else:
+            # rotation about coordinate axis `code`: column `code` stays, the next two (u, w) turn in their plane
+            u, w = (code + 1) % 3, (code + 2) % 3
+            for l in range(L):       # libm calls: their own (scalar) loop, the others vectorise
+                cs[0, l] = np.cos(q[i, l])
+                cs[1, l] = sign * np.sin(q[i, l])
+            for l in range(L):
+                cq, sq = cs[0, l], cs[1, l]
+                for a in range(3):
+                    x, y, z = rj[a, code, l], rj[a, u, l], rj[a, w, l]
+                    e[i, a, l] = sign * x
+                    r[a, code, l] = x
+                    r[a, u, l] = cq * y + sq * z
+                    r[a, w, l] = cq * z - sq * y
+        # COM c_i and inertia iw = r I rᵀ (rj as scratch for r I)
+        cx, cy, cz = com[i, 0], com[i, 1], com[i, 2]
+        for l in range(L):
             for a in range(3):
-                x, y, z = rj[a, 0], rj[a, 1], rj[a, 2]
-                if code == 0:
-                    e[i, a] = sign * x
-                    r[a, 0], r[a, 1], r[a, 2] = x, cq * y + sq * z, cq * z - sq * y
-                elif code == 1:
-                    e[i, a] = sign * y
-                    r[a, 0], r[a, 1], r[a, 2] = cq * x - sq * z, y, cq * z + sq * x
-                else:
-                    e[i, a] = sign * z
-                    r[a, 0], r[a, 1], r[a, 2] = cq * x + sq * y, cq * y - sq * x, z
-        for a in range(3):
-            c[i, a] = o[i, a] + r[a, 0] * com[i, 0] + r[a, 1] * com[i, 1] + r[a, 2] * com[i, 2]
-        # iw = r I rᵀ, through rj as scratch for r I
-        for a in range(3):
-            for b in range(3):
-                rj[a, b] = r[a, 0] * inertia[i, 0, b] + r[a, 1] * inertia[i, 1, b] + r[a, 2] * inertia[i, 2, b]
-        for a in range(3):
-            for b in range(a, 3):
-                val = rj[a, 0] * r[b, 0] + rj[a, 1] * r[b, 1] + rj[a, 2] * r[b, 2]
-                iw[i, a, b] = val
-                iw[i, b, a] = val
+                c[i, a, l] = o[i, a, l] + (r[a, 0, l] * cx + r[a, 1, l] * cy + r[a, 2, l] * cz)
+                for b in range(3):
+                    rj[a, b, l] = (r[a, 0, l] * inertia[i, 0, b] + r[a, 1, l] * inertia[i, 1, b]
+                                   + r[a, 2, l] * inertia[i, 2, b])
+            for a in range(3):
+                for b in range(a, 3):
+                    val = rj[a, 0, l] * r[b, 0, l] + rj[a, 1, l] * r[b, 1, l] + rj[a, 2, l] * r[b, 2, l]
+                    iw[i, a, b, l] = val
+                    iw[i, b, a, l] = val
 
 
-@nb.njit(**_JIT)
-def _jacobians(ws):
-    """N_i (seed 000 eq. 26, column j: e_j × (c_i − o_j), j ≤ i) and pw_i (column j: iw_i e_j)."""
-    e, o, c, iw, jv, pw = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5]
+@nb.njit(**_LANE)
+def _jacobians(lanes, e, o, c, iw, jv, pw):
+    """N_i (seed 000 eq. 26, column j: e_j × (c_i − o_j), j ≤ i) into jv and pw_i (column j: iw_i e_j)."""
+    L = len(lanes)
     n = e.shape[0]
-    jv[:] = 0.0
-    pw[:] = 0.0
     for i in range(n):
         for j in range(i + 1):
-            rx, ry, rz = c[i, 0] - o[j, 0], c[i, 1] - o[j, 1], c[i, 2] - o[j, 2]
-            ex, ey, ez = e[j, 0], e[j, 1], e[j, 2]
-            jv[i, 0, j] = ey * rz - ez * ry
-            jv[i, 1, j] = ez * rx - ex * rz
-            jv[i, 2, j] = ex * ry - ey * rx
-            for a in range(3):
-                pw[i, a, j] = iw[i, a, 0] * ex + iw[i, a, 1] * ey + iw[i, a, 2] * ez
+            for l in range(L):
+                rx, ry, rz = c[i, 0, l] - o[j, 0, l], c[i, 1, l] - o[j, 1, l], c[i, 2, l] - o[j, 2, l]
+                ex, ey, ez = e[j, 0, l], e[j, 1, l], e[j, 2, l]
+                jv[i, 0, j, l] = ey * rz - ez * ry
+                jv[i, 1, j, l] = ez * rx - ex * rz
+                jv[i, 2, j, l] = ex * ry - ey * rx
+                for a in range(3):
+                    pw[i, a, j, l] = iw[i, a, 0, l] * ex + iw[i, a, 1, l] * ey + iw[i, a, 2, l] * ez
 
 
-@nb.njit(**_JIT)
-def _mass_matrix(mass, ws, out):
-    """B = Σ_i m_i N_iᵀ N_i + W_iᵀ I_i^w W_i, seed 000 eq. (39); W_i's columns are the axes e_j, j ≤ i."""
-    e, jv, pw = ws[0], ws[4], ws[5]
+@nb.njit(**_LANE)
+def _mass_matrix(lanes, mass, e, jv, pw, out):
+    """B = Σ_i m_i N_iᵀ N_i + W_iᵀ I_i^w W_i, seed 000 eq. (39); W_i's columns are the axes e_j, j ≤ i.
+    out (n, n, L)."""
+    L = len(lanes)
     n = mass.shape[0]
-    out[:] = 0.0
+    for a in range(n):
+        for b in range(a, n):
+            for l in range(L):
+                out[a, b, l] = 0.0
     for i in range(n):
         m = mass[i]
         for a in range(i + 1):
             for b in range(a, i + 1):
-                out[a, b] += (m * (jv[i, 0, a] * jv[i, 0, b] + jv[i, 1, a] * jv[i, 1, b] + jv[i, 2, a] * jv[i, 2, b])
-                              + e[a, 0] * pw[i, 0, b] + e[a, 1] * pw[i, 1, b] + e[a, 2] * pw[i, 2, b])
+                for l in range(L):
+                    out[a, b, l] += (m * (jv[i, 0, a, l] * jv[i, 0, b, l] + jv[i, 1, a, l] * jv[i, 1, b, l]
+                                          + jv[i, 2, a, l] * jv[i, 2, b, l])
+                                     + e[a, 0, l] * pw[i, 0, b, l] + e[a, 1, l] * pw[i, 1, b, l]
+                                     + e[a, 2, l] * pw[i, 2, b, l])
     for a in range(n):
         for b in range(a):
-            out[a, b] = out[b, a]
+            for l in range(L):
+                out[a, b, l] = out[b, a, l]
 
 
-@nb.njit(**_JIT)
-def _gravity(mass, gravity, ws, out):
-    """G = −Σ_i m_i N_iᵀ g, seed 000 eqs. (41), (47)."""
-    jv = ws[4]
+@nb.njit(**_LANE)
+def _gravity(lanes, mass, gravity, jv, out):
+    """G = −Σ_i m_i N_iᵀ g, seed 000 eqs. (41), (47). out (n, L)."""
+    L = len(lanes)
     n = mass.shape[0]
-    out[:] = 0.0
+    g0, g1, g2 = gravity[0], gravity[1], gravity[2]
+    for j in range(n):
+        for l in range(L):
+            out[j, l] = 0.0
     for i in range(n):
+        m = mass[i]
         for j in range(i + 1):
-            out[j] -= mass[i] * (jv[i, 0, j] * gravity[0] + jv[i, 1, j] * gravity[1] + jv[i, 2, j] * gravity[2])
+            for l in range(L):
+                out[j, l] -= m * (jv[i, 0, j, l] * g0 + jv[i, 1, j, l] * g1 + jv[i, 2, j, l] * g2)
 
 
-@nb.njit(**_JIT)
-def _djv(ws, i, k):
-    """∂N_i/∂q_k into ws dv (3, n), k ≤ i: column j is e_k × N_i[:, j] for k < j, e_j × N_i[:, k] for j ≤ k."""
-    e, jv, dv = ws[0], ws[4], ws[7]
+@nb.njit(**_LANE)
+def _djv(lanes, e, jv, dv, i, k):
+    """∂N_i/∂q_k into dv (3, n, L), k ≤ i: column j is e_k × N_i[:, j] for k < j, e_j × N_i[:, k] for j ≤ k."""
+    L = len(lanes)
     for j in range(i + 1):
-        if k < j:
-            ax, ay, az = e[k, 0], e[k, 1], e[k, 2]
-            bx, by, bz = jv[i, 0, j], jv[i, 1, j], jv[i, 2, j]
-        else:
-            ax, ay, az = e[j, 0], e[j, 1], e[j, 2]
-            bx, by, bz = jv[i, 0, k], jv[i, 1, k], jv[i, 2, k]
-        dv[0, j] = ay * bz - az * by
-        dv[1, j] = az * bx - ax * bz
-        dv[2, j] = ax * by - ay * bx
+        ax_row, col = (k, j) if k < j else (j, k)
+        for l in range(L):
+            ax, ay, az = e[ax_row, 0, l], e[ax_row, 1, l], e[ax_row, 2, l]
+            bx, by, bz = jv[i, 0, col, l], jv[i, 1, col, l], jv[i, 2, col, l]
+            dv[0, j, l] = ay * bz - az * by
+            dv[1, j, l] = az * bx - ax * bz
+            dv[2, j, l] = ax * by - ay * bx
 
 
-@nb.njit(**_JIT)
-def _mass_matrix_derivative(mass, ws):
-    """ws db[k] = ∂B/∂q_k, eq. (39) differentiated term by term.
+@nb.njit(**_LANE)
+def _mass_matrix_derivative(lanes, mass, e, jv, pw, db, dv, wk):
+    """db[k] = ∂B/∂q_k (n, n, n, L), eq. (39) differentiated term by term (dv, wk: scratch).
 
     Linear part: m_i (∂N_iᵀ N_i + N_iᵀ ∂N_i). Angular part: with de_j/dq_k = e_k × e_j (k < j) and
     d(iw)/dq_k = S(e_k) iw − iw S(e_k) (k ≤ i), d(e_aᵀ iw e_b)/dq_k reduces to
     −[a ≤ k] (e_k × e_a)·(iw e_b) − [b ≤ k] (iw e_a)·(e_k × e_b).
     """
-    e, jv, pw, db, dv, wk = ws[0], ws[4], ws[5], ws[6], ws[7], ws[8]
+    L = len(lanes)
     n = mass.shape[0]
-    db[:] = 0.0
     # b_ab depends only on q_k for k > min(a, b): turning an earlier joint moves every vector of b_ab rigidly.
+    # Those entries (and all of db[0]) are zero from make_workspace and never written.
     for k in range(1, n):
         for j in range(k):
-            wk[j, 0] = e[k, 1] * e[j, 2] - e[k, 2] * e[j, 1]
-            wk[j, 1] = e[k, 2] * e[j, 0] - e[k, 0] * e[j, 2]
-            wk[j, 2] = e[k, 0] * e[j, 1] - e[k, 1] * e[j, 0]
+            for l in range(L):
+                wk[j, 0, l] = e[k, 1, l] * e[j, 2, l] - e[k, 2, l] * e[j, 1, l]
+                wk[j, 1, l] = e[k, 2, l] * e[j, 0, l] - e[k, 0, l] * e[j, 2, l]
+                wk[j, 2, l] = e[k, 0, l] * e[j, 1, l] - e[k, 1, l] * e[j, 0, l]
+        for a in range(k):
+            for b in range(a, n):
+                for l in range(L):
+                    db[k, a, b, l] = 0.0
+        for j in range(k, n):       # (the [b <= k] factor of the second angular term, as a zero e_k x e_b)
+            for l in range(L):
+                wk[j, 0, l] = wk[j, 1, l] = wk[j, 2, l] = 0.0
         for i in range(k, n):
-            _djv(ws, i, k)
+            _djv(lanes, e, jv, dv, i, k)
             m = mass[i]
             for a in range(k):
                 for b in range(a, i + 1):
-                    val = (m * (dv[0, a] * jv[i, 0, b] + dv[1, a] * jv[i, 1, b] + dv[2, a] * jv[i, 2, b]
-                                + jv[i, 0, a] * dv[0, b] + jv[i, 1, a] * dv[1, b] + jv[i, 2, a] * dv[2, b])
-                           - wk[a, 0] * pw[i, 0, b] - wk[a, 1] * pw[i, 1, b] - wk[a, 2] * pw[i, 2, b])
-                    if b < k:
-                        val -= pw[i, 0, a] * wk[b, 0] + pw[i, 1, a] * wk[b, 1] + pw[i, 2, a] * wk[b, 2]
-                    db[k, a, b] += val
+                    for l in range(L):
+                        val = (m * (dv[0, a, l] * jv[i, 0, b, l] + dv[1, a, l] * jv[i, 1, b, l]
+                                    + dv[2, a, l] * jv[i, 2, b, l] + jv[i, 0, a, l] * dv[0, b, l]
+                                    + jv[i, 1, a, l] * dv[1, b, l] + jv[i, 2, a, l] * dv[2, b, l])
+                               - wk[a, 0, l] * pw[i, 0, b, l] - wk[a, 1, l] * pw[i, 1, b, l]
+                               - wk[a, 2, l] * pw[i, 2, b, l])
+                        val -= pw[i, 0, a, l] * wk[b, 0, l] + pw[i, 1, a, l] * wk[b, 1, l] + pw[i, 2, a, l] * wk[b, 2, l]
+                        db[k, a, b, l] += val
         for a in range(n):
-            for b in range(a):
-                db[k, a, b] = db[k, b, a]
+            for b in range(min(a, k)):
+                for l in range(L):
+                    db[k, a, b, l] = db[k, b, a, l]
 
 
-@nb.njit(**_JIT)
-def _coriolis(ws, dq, out):
+@nb.njit(**_LANE)
+def _coriolis(lanes, db, u, dq, out):
     """C of seed 000 eqs. (48)-(49) from db[k] = ∂B/∂q_k: c_ij = Σ_k ½(∂b_ij/∂q_k + ∂b_ik/∂q_j − ∂b_jk/∂q_i) q̇_k
-    = ½ (Ḃ_ij + u_ji − u_ij) with Ḃ = Σ_k ∂B/∂q_k q̇_k and u_ji = (∂B/∂q_j q̇)_i. ∂B/∂q_0 = 0 (see above)."""
-    db, u = ws[6], ws[9]
+    = ½ (Ḃ_ij + u_ji − u_ij) with Ḃ = Σ_k ∂B/∂q_k q̇_k and u_ji = (∂B/∂q_j q̇)_i. ∂B/∂q_0 = 0 (see above).
+    dq (n, L), out (n, n, L), u (n, n, L) scratch."""
+    L = len(lanes)
     n = dq.shape[0]
     for i in range(n):
         for j in range(n):
-            out[i, j] = 0.0
+            for l in range(L):
+                out[i, j, l] = 0.0
     for k in range(1, n):
-        d = dq[k]
         for i in range(n):
             for j in range(n):
-                out[i, j] += d * db[k, i, j]
+                for l in range(L):
+                    out[i, j, l] += dq[k, l] * db[k, i, j, l]
     for j in range(n):
         for i in range(n):
-            acc = 0.0
+            for l in range(L):
+                u[j, i, l] = 0.0
             for k in range(n):
-                acc += db[j, i, k] * dq[k]
-            u[j, i] = acc
+                for l in range(L):
+                    u[j, i, l] += db[j, i, k, l] * dq[k, l]
     for i in range(n):
         for j in range(n):
-            out[i, j] = 0.5 * (out[i, j] + u[j, i] - u[i, j])
+            for l in range(L):
+                out[i, j, l] = 0.5 * (out[i, j, l] + u[j, i, l] - u[i, j, l])
 
 
-@nb.njit(**_JIT)
-def _gravity_jacobian(mass, gravity, ws, out):
-    """∂G/∂q (n, n): out[j, k] = −Σ_i m_i (∂N_i/∂q_k)[:, j] · g."""
-    dv = ws[7]
+@nb.njit(**_LANE)
+def _gravity_jacobian(lanes, mass, gravity, e, jv, dv, out):
+    """∂G/∂q (n, n, L): out[j, k] = −Σ_i m_i (∂N_i/∂q_k)[:, j] · g (dv: scratch)."""
+    L = len(lanes)
     n = mass.shape[0]
-    out[:] = 0.0
+    g0, g1, g2 = gravity[0], gravity[1], gravity[2]
+    for j in range(n):
+        for k in range(n):
+            for l in range(L):
+                out[j, k, l] = 0.0
     for i in range(n):
+        m = mass[i]
         for k in range(i + 1):
-            _djv(ws, i, k)
+            _djv(lanes, e, jv, dv, i, k)
             for j in range(i + 1):
-                out[j, k] -= mass[i] * (dv[0, j] * gravity[0] + dv[1, j] * gravity[1] + dv[2, j] * gravity[2])
+                for l in range(L):
+                    out[j, k, l] -= m * (dv[0, j, l] * g0 + dv[1, j, l] * g1 + dv[2, j, l] * g2)
+
+
+WANT_B, WANT_C, WANT_G, WANT_DG, WANT_FD = 1, 2, 4, 8, 16
 
 
 @nb.njit(**_JIT)
-def terms(q, dq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, b, c, g, ws):
-    """B (n,n), C (n,n) and G (n,) at one configuration, written into b, c, g (ws from make_workspace)."""
-    _frames(q, kind, joint_xyz, joint_rot, axis, com, inertia, ws)
-    _jacobians(ws)
-    _mass_matrix(mass, ws, b)
-    _mass_matrix_derivative(mass, ws)
-    _coriolis(ws, dq, c)
-    _gravity(mass, gravity, ws, g)
+def _load(src, s0, count, dst):
+    """dst[i, l] = src[s0 + l, i] for the chunk's lanes; lanes past `count` repeat the last sample (padding)."""
+    for l in range(dst.shape[1]):
+        s = s0 + (l if l < count else count - 1)
+        for i in range(dst.shape[0]):
+            dst[i, l] = src[s, i]
 
 
-WANT_B, WANT_C, WANT_G, WANT_DG = 1, 2, 4, 8
+@nb.njit(**_LANE)
+def _solve_spd(lanes, a, rhs, free, out, lo, y):
+    """Solve a x = rhs per lane on the free joints: a (n, n, L) SPD, rhs (n, L), free (n, L) bool, x into out
+    (n, L); lo (n, n, L) and y (n, L) scratch.
 
-
-@nb.njit(**_JIT)
-def _evaluate_range(start, stop, what, q, dq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
-                    b, c, g, dg):
-    """Samples start..stop-1 of a batch: B into b, C into c, G into g, ∂G/∂q into dg, as `what` asks
-    (WANT_* flags; arrays not asked for are never touched and may be empty)."""
-    ws = make_workspace(q.shape[1])
-    for s in range(start, stop):
-        _frames(q[s], kind, joint_xyz, joint_rot, axis, com, inertia, ws)
-        _jacobians(ws)
-        if what & WANT_B:
-            _mass_matrix(mass, ws, b[s])
-        if what & WANT_C:
-            _mass_matrix_derivative(mass, ws)
-            _coriolis(ws, dq[s], c[s])
-        if what & WANT_G:
-            _gravity(mass, gravity, ws, g[s])
-        if what & WANT_DG:
-            _gravity_jacobian(mass, gravity, ws, dg[s])
-
-
-@nb.njit(**_JIT)
-def evaluate_batch(what, q, dq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, b, c, g, dg):
-    """B, C, G, ∂G/∂q over a leading batch axis, q and dq (N, n), on one thread."""
-    _evaluate_range(0, q.shape[0], what, q, dq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
-                    b, c, g, dg)
-
-
-@nb.njit(**_JIT)
-def _solve_spd(a, rhs, free, out, ws):
-    """Solve a x = rhs on the `free` joints (Cholesky of the free block of the SPD matrix a); x = 0 elsewhere."""
-    lo, y, idx = ws[9], ws[11], ws[15]
+    A held joint (free = False) gets the row and column of the identity and a zero right-hand side, so the
+    Cholesky factor is the free block's (with exact zeros elsewhere) and x = 0 there: the reduced system
+    B_ff x_f = rhs_f of the free joints, the same for every lane whatever its set of held joints."""
+    L = len(lanes)
     n = rhs.shape[0]
-    m = 0
-    for i in range(n):
-        if free[i]:
-            idx[m] = i
-            m += 1
-    for r in range(m):
+    for r in range(n):
         for s in range(r + 1):
-            acc = a[idx[r], idx[s]]
+            one = 1.0 if r == s else 0.0
+            for l in range(L):
+                lo[r, s, l] = a[r, s, l] if free[r, l] and free[s, l] else one
             for k in range(s):
-                acc -= lo[r, k] * lo[s, k]
+                for l in range(L):
+                    lo[r, s, l] -= lo[r, k, l] * lo[s, k, l]
             if r == s:
-                lo[r, r] = np.sqrt(acc)
+                for l in range(L):
+                    lo[r, r, l] = np.sqrt(lo[r, r, l])
             else:
-                lo[r, s] = acc / lo[s, s]
-    for r in range(m):
-        acc = rhs[idx[r]]
+                for l in range(L):
+                    lo[r, s, l] = lo[r, s, l] / lo[s, s, l]
+    for r in range(n):
+        for l in range(L):
+            y[r, l] = rhs[r, l] if free[r, l] else 0.0
         for k in range(r):
-            acc -= lo[r, k] * y[k]
-        y[r] = acc / lo[r, r]
-    out[:] = 0.0
-    for r in range(m - 1, -1, -1):
-        acc = y[r]
-        for k in range(r + 1, m):
-            acc -= lo[k, r] * out[idx[k]]
-        out[idx[r]] = acc / lo[r, r]
+            for l in range(L):
+                y[r, l] -= lo[r, k, l] * y[k, l]
+        for l in range(L):
+            y[r, l] = y[r, l] / lo[r, r, l]
+    for r in range(n - 1, -1, -1):
+        for l in range(L):
+            out[r, l] = y[r, l]
+        for k in range(r + 1, n):
+            for l in range(L):
+                out[r, l] -= lo[k, r, l] * out[k, l]
+        for l in range(L):
+            out[r, l] = out[r, l] / lo[r, r, l]
+
+
+@nb.njit(**_LANE)
+def _rhs(lanes, tau, dq, c, g, rhs):
+    """rhs = τ − C q̇ − G of the chunk, (n, L)."""
+    L = len(lanes)
+    n = dq.shape[0]
+    for i in range(n):
+        for l in range(L):
+            rhs[i, l] = tau[i, l] - g[i, l]
+        for j in range(n):
+            for l in range(L):
+                rhs[i, l] -= c[i, j, l] * dq[j, l]
+
+
+@nb.njit(**_JIT)
+def evaluate_batch(what, q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
+                   b, c, g, dg, ddq, lanes):
+    """Over a leading batch axis (q, dq, tau (N, n), free (N, n) bool), on one thread, as `what` (WANT_* flags)
+    asks: B (N,n,n), C (N,n,n), G (N,n), ∂G/∂q (N,n,n) and the forward dynamics q̈ (N, n) (WANT_FD, see
+    `forward_dynamics_many`). Arrays not asked for are never touched and may be empty (tau and free too, without
+    WANT_FD). Chunks of L = len(lanes) configurations: `lanes` = ONE_LANE (the compact L = 1 code, for one
+    configuration: a controller's per-tick call) or `lane_marker(N)` (an array; L chosen at run time)."""
+    num, n = q.shape
+    (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, cs, qw, dqw, tw, fw, bw, cw, gw, dgw,
+     aw) = _workspace(n, lanes)
+    L = len(lanes)
+    fd = what & WANT_FD
+    for s0 in range(0, num, L):
+        count = min(L, num - s0)
+        _load(q, s0, count, qw)
+        _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq, cs)
+        _jacobians(lanes, e, o, cm, iw, jv, pw)
+        if what & WANT_B or fd:
+            _mass_matrix(lanes, mass, e, jv, pw, bw)
+            if what & WANT_B:
+                for l in range(count):
+                    for i in range(n):
+                        for j in range(n):
+                            b[s0 + l, i, j] = bw[i, j, l]
+        if what & WANT_C or fd:
+            _load(dq, s0, count, dqw)
+            _mass_matrix_derivative(lanes, mass, e, jv, pw, db, dv, wk)
+            _coriolis(lanes, db, lo, dqw, cw)
+            if what & WANT_C:
+                for l in range(count):
+                    for i in range(n):
+                        for j in range(n):
+                            c[s0 + l, i, j] = cw[i, j, l]
+        if what & WANT_G or fd:
+            _gravity(lanes, mass, gravity, jv, gw)
+            if what & WANT_G:
+                for l in range(count):
+                    for i in range(n):
+                        g[s0 + l, i] = gw[i, l]
+        if what & WANT_DG:
+            _gravity_jacobian(lanes, mass, gravity, e, jv, dv, dgw)
+            for l in range(count):
+                for i in range(n):
+                    for j in range(n):
+                        dg[s0 + l, i, j] = dgw[i, j, l]
+        if fd:
+            _load(tau, s0, count, tw)
+            for l in range(L):
+                s = s0 + (l if l < count else count - 1)
+                for i in range(n):
+                    fw[i, l] = free[s, i]
+            _rhs(lanes, tw, dqw, cw, gw, rhs)
+            _solve_spd(lanes, bw, rhs, fw, aw, lo, y)
+            for l in range(count):
+                for i in range(n):
+                    ddq[s0 + l, i] = aw[i, l]
+
+
+
+
+@nb.njit(**_JIT)
+def forward_dynamics_many(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, ddq, ws):
+    """q̈ = B⁻¹ (τ − C q̇ − G) (eq. 44 solved for q̈) of a population: q, dq, tau, free, ddq (N, n), in chunks of
+    L = len(ws[0]) lanes. Joints with free = False are held (q̈ = 0: a joint resting on a hard stop), the others
+    follow B_ff q̈_f = (τ − C q̇ − G)_f. ws = make_lane_workspace(n), made once and reused (numba callers: every
+    arm of a batch per RK4 stage)."""
+    num, n = q.shape
+    (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, cs, qw, dqw, tw, fw, bw, cw, gw, dgw, aw) = ws
+    L = len(lanes)
+    for s0 in range(0, num, L):
+        count = min(L, num - s0)
+        _load(q, s0, count, qw)
+        _load(dq, s0, count, dqw)
+        _load(tau, s0, count, tw)
+        for l in range(L):
+            s = s0 + (l if l < count else count - 1)
+            for i in range(n):
+                fw[i, l] = free[s, i]
+        _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq, cs)
+        _jacobians(lanes, e, o, cm, iw, jv, pw)
+        _mass_matrix(lanes, mass, e, jv, pw, bw)
+        _mass_matrix_derivative(lanes, mass, e, jv, pw, db, dv, wk)
+        _coriolis(lanes, db, lo, dqw, cw)
+        _gravity(lanes, mass, gravity, jv, gw)
+        _rhs(lanes, tw, dqw, cw, gw, rhs)
+        _solve_spd(lanes, bw, rhs, fw, aw, lo, y)
+        for l in range(count):
+            for i in range(n):
+                ddq[s0 + l, i] = aw[i, l]
 
 
 @nb.njit(**_JIT)
 def forward_dynamics(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, ddq, ws, b, c, g):
-    """q̈ = B⁻¹ (τ − C q̇ − G) (eq. 44 solved for q̈) at one configuration, into ddq. Joints with free[i] = False
-    are held (q̈_i = 0: a joint resting on a hard stop); the others follow B_ff q̈_f = (τ − C q̇ − G)_f.
-    ws = make_workspace(n); b (n,n), c (n,n), g (n,) are scratch that holds B, C, G afterwards."""
+    """`forward_dynamics_many` at one configuration (q, dq, tau, free, ddq: (n,)), a chunk of one lane.
+    ws = make_workspace(n) (L = 1); b (n,n), c (n,n), g (n,) receive B, C, G."""
     n = q.shape[0]
-    terms(q, dq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, b, c, g, ws)
-    rhs = ws[10]
+    (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, cs, qw, dqw, tw, fw, bw, cw, gw, dgw, aw) = ws
     for i in range(n):
-        acc = tau[i] - g[i]
+        qw[i, 0] = q[i]
+        dqw[i, 0] = dq[i]
+        tw[i, 0] = tau[i]
+        fw[i, 0] = free[i]
+    _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq, cs)
+    _jacobians(lanes, e, o, cm, iw, jv, pw)
+    _mass_matrix(lanes, mass, e, jv, pw, bw)
+    _mass_matrix_derivative(lanes, mass, e, jv, pw, db, dv, wk)
+    _coriolis(lanes, db, lo, dqw, cw)
+    _gravity(lanes, mass, gravity, jv, gw)
+    _rhs(lanes, tw, dqw, cw, gw, rhs)
+    _solve_spd(lanes, bw, rhs, fw, aw, lo, y)
+    for i in range(n):
+        ddq[i] = aw[i, 0]
+        g[i] = gw[i, 0]
         for j in range(n):
-            acc -= c[i, j] * dq[j]
-        rhs[i] = acc
-    _solve_spd(b, rhs, free, ddq, ws)
-
-
-@nb.njit(**_JIT)
-def forward_dynamics_batch(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, ddq):
-    """`forward_dynamics` over a leading batch axis (q, dq, tau, free, ddq: (N, n))."""
-    n = q.shape[1]
-    ws = make_workspace(n)
-    b, c, g = np.empty((n, n)), np.empty((n, n)), np.empty(n)
-    for s in range(q.shape[0]):
-        forward_dynamics(q[s], dq[s], tau[s], free[s], kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
-                         ddq[s], ws, b, c, g)
+            b[i, j] = bw[i, j, 0]
+            c[i, j] = cw[i, j, 0]
 
 
 @nb.njit(**_JIT)
 def end_effector_batch(q, kind, joint_xyz, joint_rot, axis, com, inertia, ee_xyz, ee_rot, pos, rot_out):
     """End-effector position (N,3) and orientation (N,3,3) in the world frame, by the chain."""
-    n = q.shape[1]
-    ws = make_workspace(n)
-    r, o = ws[12], ws[1]
-    for s in range(q.shape[0]):
-        _frames(q[s], kind, joint_xyz, joint_rot, axis, com, inertia, ws)
-        for a in range(3):
-            pos[s, a] = o[n - 1, a] + r[a, 0] * ee_xyz[0] + r[a, 1] * ee_xyz[1] + r[a, 2] * ee_xyz[2]
-            for b in range(3):
-                rot_out[s, a, b] = r[a, 0] * ee_rot[0, b] + r[a, 1] * ee_rot[1, b] + r[a, 2] * ee_rot[2, b]
+    num, n = q.shape
+    (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, cs, qw, dqw, tw, fw, bw, cw, gw, dgw,
+     aw) = _workspace(n, np.empty(min(LANES, num)))
+    L = len(lanes)
+    for s0 in range(0, num, L):
+        count = min(L, num - s0)
+        _load(q, s0, count, qw)
+        _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq, cs)
+        for l in range(count):
+            s = s0 + l
+            for a in range(3):
+                pos[s, a] = o[n - 1, a, l] + (r[a, 0, l] * ee_xyz[0] + r[a, 1, l] * ee_xyz[1]
+                                              + r[a, 2, l] * ee_xyz[2])
+                for b in range(3):
+                    rot_out[s, a, b] = r[a, 0, l] * ee_rot[0, b] + r[a, 1, l] * ee_rot[1, b] + r[a, 2, l] * ee_rot[2, b]
 
 
 @nb.njit(**_JIT)
 def chain_frames(q, kind, joint_xyz, joint_rot, axis, com, inertia, e, o):
     """World joint axes e (n,3) and origins o (n,3) at one configuration."""
-    ws = make_workspace(q.shape[0])
-    _frames(q, kind, joint_xyz, joint_rot, axis, com, inertia, ws)
-    e[:] = ws[0]
-    o[:] = ws[1]
+    n = q.shape[0]
+    (lanes, ew, ow, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, cs, qw, dqw, tw, fw, bw, cw, gw, dgw,
+     aw) = _workspace(n, np.empty(1))
+    for i in range(n):
+        qw[i, 0] = q[i]
+    _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, ew, ow, cm, iw, r, rj, rq, cs)
+    for i in range(n):
+        for a in range(3):
+            e[i, a] = ew[i, a, 0]
+            o[i, a] = ow[i, a, 0]

@@ -22,6 +22,30 @@ from .description import Chain, read_chain
 from .kinematics import DHKinematics, Planar2RKinematics
 
 
+class _Empty(dict):
+    """Empty arrays per joint count: the kernels' outputs and inputs that a call does not use (writable, so that
+    every call has the same numba signature; nothing is ever written to a size-0 array)."""
+
+    def __init__(self, shape, dtype=np.float64):
+        super().__init__()
+        self._shape, self._dtype = shape, dtype
+
+    def __missing__(self, n):
+        arr = np.empty(tuple(n if s is None else s for s in self._shape), dtype=self._dtype)
+        self[n] = arr
+        return arr
+
+
+_NO_TAU = _Empty((0, None))
+_NO_FREE = _Empty((0, None), np.bool_)
+_NO_MATRIX = _Empty((0, None, None))
+
+
+def _lanes(num):
+    """The kernels' lane marker for a batch of num configurations (dynamics.ONE_LANE: compact code for one)."""
+    return _dyn.ONE_LANE if num == 1 else _dyn.lane_marker(num)
+
+
 def _as_batch(x, n, what):
     arr = np.asarray(x, dtype=np.float64)
     if arr.shape[-1:] != (n,) or arr.ndim not in (1, 2):
@@ -89,8 +113,8 @@ class RobotModel:
         out = {key: np.empty(shape if what & flag else (0,) + shape[1:])
                for key, flag, shape in (("b", _dyn.WANT_B, (num, n, n)), ("c", _dyn.WANT_C, (num, n, n)),
                                         ("g", _dyn.WANT_G, (num, n)), ("dg", _dyn.WANT_DG, (num, n, n)))}
-        _dyn.evaluate_batch(what, self.to_chain(qb), self.to_chain(dqb), *self._args(), self.gravity_vector,
-               out["b"], out["c"], out["g"], out["dg"])
+        _dyn.evaluate_batch(what, self.to_chain(qb), self.to_chain(dqb), _NO_TAU[n], _NO_FREE[n], *self._args(),
+                            self.gravity_vector, out["b"], out["c"], out["g"], out["dg"], _NO_TAU[n], _lanes(num))
         return out, single
 
     def dynamics_terms(self, q, dq):
@@ -142,13 +166,17 @@ class RobotModel:
                 raise ValueError(f"{self.name}: held joints are not supported with a chain_map")
             freeb = np.ascontiguousarray(np.broadcast_to(np.asarray(free, dtype=np.bool_), qb.shape))
         ddq = np.empty_like(qb)
+        n = self.n
+        none3, none2 = _NO_MATRIX[n], _NO_TAU[n]
         if self.chain_map is None:
-            _dyn.forward_dynamics_batch(qb, dqb, taub, freeb, *self._args(), self.gravity_vector, ddq)
+            _dyn.evaluate_batch(_dyn.WANT_FD, qb, dqb, taub, freeb, *self._args(), self.gravity_vector,
+                                none3, none3, none2, none3, ddq, _lanes(len(qb)))
         else:
             # τ_θ = Aᵀ τ_q  →  τ_q = A⁻ᵀ τ_θ ; θ̈ = A⁻¹ q̈
-            tau_chain = taub @ self._inv_map
-            _dyn.forward_dynamics_batch(self.to_chain(qb), self.to_chain(dqb), tau_chain, freeb, *self._args(),
-                                        self.gravity_vector, ddq)
+            tau_chain = np.ascontiguousarray(taub @ self._inv_map)
+            _dyn.evaluate_batch(_dyn.WANT_FD, np.ascontiguousarray(self.to_chain(qb)),
+                                np.ascontiguousarray(self.to_chain(dqb)), tau_chain, freeb, *self._args(),
+                                self.gravity_vector, none3, none3, none2, none3, ddq, _lanes(len(qb)))
             ddq = self.from_chain(ddq)
         return ddq[0] if single else ddq
 
