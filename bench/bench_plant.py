@@ -38,13 +38,13 @@ def numpy_rk4_baseline(robot, q, dq, tau, h, steps):
     return q, dq
 
 
-def time_plant(robot, params, shape, rate, substeps, motor_model, seconds, repeats):
+def time_plant(robot, params, shape, rate, substeps, motor_model, seconds, repeats, threads=1):
     """Best of `repeats` runs of `seconds` simulated (the machine is shared: the minimum is the cost)."""
     periods = int(round(seconds * rate))
     best = float("inf")
     for _ in range(repeats):
         plant = Plant(robot, ServoBank(params, shape, motor_model=motor_model), rate_hz=rate, substeps=substeps,
-                      q0=Q0)
+                      q0=Q0, threads=threads)
         goal = np.broadcast_to(robot.gravity(Q0) / 1.78, shape)
         plant.step(goal)                               # warm-up (numba cache load)
         t = time.perf_counter()
@@ -80,27 +80,33 @@ def main(argv=None) -> int:
           f"{base_per_substep * 4000:.3f} s per simulated s at 1 kHz x 4 substeps "
           f"(real-time factor {1 / (base_per_substep * 4000):.1f})")
 
-    print(f"{'case':44s} {'us/period':>10s} {'s per sim s':>12s} {'RTF':>8s} {'vs baseline':>12s}")
+    print(f"{'case':48s} {'us/period':>10s} {'s per sim s':>12s} {'RTF':>8s} {'vs baseline':>12s}")
     cases = [("1 arm, 1 kHz x 4 substeps, ideal", (4,), 1000.0, 4, "ideal"),
              ("1 arm, 4 kHz x 1 substep, ideal", (4,), 4000.0, 1, "ideal"),
              ("1 arm, 1 kHz x 4 substeps, dc_motor", (4,), 1000.0, 4, "dc_motor"),
              ("batch 100, 4 kHz x 1 substep, ideal", (100, 4), 4000.0, 1, "ideal"),
-             ("batch 100, 4 kHz x 1 substep, dc_motor", (100, 4), 4000.0, 1, "dc_motor")]
+             ("batch 100, 4 kHz x 1 substep, dc_motor", (100, 4), 4000.0, 1, "dc_motor"),
+             ("batch 100, 4 kHz x 1 substep, ideal, 2 threads", (100, 4), 4000.0, 1, "ideal")]
     single_4k = None
+    batch_1thread = None
     for label, shape, rate, substeps, model in cases:
+        threads = 2 if label.endswith("2 threads") else 1
         wall, periods = time_plant(robot, params, shape, rate, substeps, model, sim if len(shape) == 1 else
-                                   sim / 4, args.repeats)
+                                   sim / 4, args.repeats, threads)
         sim_case = periods / rate
         per_sim_s = wall / sim_case
         arms = shape[0] if len(shape) == 2 else 1
         base = base_per_substep * rate * substeps * arms       # baseline cost of the same work, per sim s
-        print(f"{label:44s} {wall / periods * 1e6:10.1f} {per_sim_s:12.4f} {1 / per_sim_s:8.2f} "
+        print(f"{label:48s} {wall / periods * 1e6:10.1f} {per_sim_s:12.4f} {1 / per_sim_s:8.2f} "
               f"{base / per_sim_s:11.1f}x")
         if label.startswith("1 arm, 4 kHz") and model == "ideal":
             single_4k = per_sim_s
-        if arms == 100 and model == "ideal" and single_4k:
-            print(f"{'':44s} batch 100 costs {per_sim_s / single_4k:.1f} single-arm runs "
+        if arms == 100 and model == "ideal" and threads == 1 and single_4k:
+            batch_1thread = per_sim_s
+            print(f"{'':48s} batch 100 costs {per_sim_s / single_4k:.1f} single-arm runs "
                   f"({per_sim_s / arms * 1e3:.2f} ms per arm per simulated s)")
+        if threads == 2 and batch_1thread:
+            print(f"{'':48s} 2 threads: {batch_1thread / per_sim_s:.2f}x the 1-thread batch (shared cores!)")
     return 0
 
 

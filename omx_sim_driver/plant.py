@@ -29,6 +29,7 @@ import numba as nb
 import numpy as np
 
 from omx_control.model.dynamics import forward_dynamics as _model_fd
+from omx_control.model.dynamics import make_workspace as _model_workspace
 
 from .servo import ConfigError, ServoBank
 
@@ -106,7 +107,26 @@ def integrate_period(args, scratch, q, dq, tau, damp, h, nsub, lower, upper, vis
     scratch = (workspace, b, c, g) its scratch arrays.
     q, dq (B, n) rad, rad/s; lower/upper (n,) rad; viscous (n,) N·m·s/rad, coulomb (n,) N·m (zeros = off).
     """
+    _integrate_arms(0, q.shape[0], args, scratch, q, dq, tau, damp, h, nsub, lower, upper, viscous, coulomb, mapped,
+                    a_map, a_inv, hold_at_stops)
+
+
+@nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", parallel=True)
+def integrate_period_parallel(args, q, dq, tau, damp, h, nsub, lower, upper, viscous, coulomb, mapped, a_map,
+                              a_inv, hold_at_stops, chunks):
+    """`integrate_period` with the batch split into `chunks` slices run on numba's threads (own scratch each)."""
     nb_arms, n = q.shape
+    for t in nb.prange(chunks):
+        scratch = (_model_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty(n))
+        _integrate_arms(t * nb_arms // chunks, (t + 1) * nb_arms // chunks, args, scratch, q, dq, tau, damp, h,
+                        nsub, lower, upper, viscous, coulomb, mapped, a_map, a_inv, hold_at_stops)
+
+
+@nb.njit(**_JIT)
+def _integrate_arms(lo, hi, args, scratch, q, dq, tau, damp, h, nsub, lower, upper, viscous, coulomb, mapped, a_map,
+                    a_inv, hold_at_stops):
+    """The substep loop of `integrate_period` for arms lo..hi-1."""
+    n = q.shape[1]
     free = np.ones(n, dtype=np.bool_)
     tq = np.empty(n)
     k1v, k2v, k3v, k4v = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
@@ -114,7 +134,7 @@ def integrate_period(args, scratch, q, dq, tau, damp, h, nsub, lower, upper, vis
     qc, dqc, tauc, ddqc = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     v0 = np.empty(n)
     stick = np.zeros(n)
-    for s in range(nb_arms):
+    for s in range(lo, hi):
         qa, va = q[s], dq[s]
         for _k in range(nsub):
             for i in range(n):
@@ -198,16 +218,20 @@ class Plant:
     mismatch). servos: ServoBank whose `shape` is (n,) or (B, n); it holds the goal currents. rate_hz: the
     control rate (period T = 1/rate); substeps: RK4 steps per period. q0, dq0: initial state, broadcast to
     the servos' shape (rad, rad/s). friction: apply the servo config's viscous + Coulomb friction.
+    threads: > 1 splits a batch over that many numba threads (same results bit for bit; worth it only on free
+    cores).
     """
 
     def __init__(self, robot, servos: ServoBank, *, rate_hz: float, substeps: int = 4, q0=None, dq0=None,
-                 payload_kg: float = 0.0, friction: bool = False):
+                 payload_kg: float = 0.0, friction: bool = False, threads: int = 1):
         if not np.isfinite(rate_hz) or rate_hz <= 0:
             raise ConfigError(f"rate must be > 0 Hz, got {rate_hz!r}")
         if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
             raise ConfigError(f"substeps must be an integer >= 1, got {substeps!r}")
         if not np.isfinite(payload_kg) or payload_kg < 0:
             raise ConfigError(f"payload must be >= 0 kg, got {payload_kg!r}")
+        if isinstance(threads, bool) or int(threads) != threads or not 1 <= threads <= nb.config.NUMBA_NUM_THREADS:
+            raise ConfigError(f"threads must be an integer 1..{nb.config.NUMBA_NUM_THREADS}, got {threads!r}")
         if servos.n != robot.n:
             raise ConfigError(f"{servos.n} servos for the {robot.n} joints of robot {robot.name!r}")
         self.robot = robot.with_payload(float(payload_kg)) if payload_kg else robot
@@ -249,6 +273,7 @@ class Plant:
         # the model kernel holds joints in chain coordinates: with a chain_map, stops only clamp
         self._hold = not self._mapped
         self._no_damping = np.zeros_like(self._q)
+        self.threads = min(int(threads), len(self._q))
         self.time_s = 0.0
         self.steps = 0
 
@@ -287,6 +312,17 @@ class Plant:
             dc_current_step(np.zeros(2), 0.1, 0.0, 1e-3, 1.0, 1e-3, 1.0, 10.0)
 
     # ----------------------------------------------------------------------------------------------- time
+    def _integrate(self, tau, damp, h, nsub) -> None:
+        if self.threads > 1:
+            nb.set_num_threads(self.threads)
+            integrate_period_parallel(self._args, self._q, self._dq, tau, damp, h, nsub, self._lower, self._upper,
+                                      self._viscous, self._coulomb, self._mapped, self._a_map, self._a_inv,
+                                      self._hold, self.threads)
+        else:
+            integrate_period(self._args, self._scratch, self._q, self._dq, tau, damp, h, nsub, self._lower,
+                             self._upper, self._viscous, self._coulomb, self._mapped, self._a_map, self._a_inv,
+                             self._hold)
+
     def write_goal_current(self, goal_current_a) -> np.ndarray:
         """Goal Current bus write (A, shape of the servos); returns the accepted mask (see ServoBank)."""
         return self.servos.write_goal_current(goal_current_a)
@@ -301,18 +337,14 @@ class Plant:
         if servos.motor_model == "ideal":
             tau = np.ascontiguousarray(servos.motor_torque(self.period_s, self._dq.reshape(self.shape)),
                                        dtype=float).reshape(-1, n)
-            integrate_period(self._args, self._scratch, self._q, self._dq, tau, self._no_damping, h,
-                             self.substeps, self._lower, self._upper, self._viscous, self._coulomb, self._mapped,
-                             self._a_map, self._a_inv, self._hold)
+            self._integrate(tau, self._no_damping, h, self.substeps)
         else:
             for _ in range(self.substeps):
                 dq_start = self._dq.copy()
                 tau = np.ascontiguousarray(servos.motor_torque(h, dq_start.reshape(self.shape)),
                                            dtype=float).reshape(-1, n)
                 damp = np.ascontiguousarray(servos.back_emf_damping, dtype=float).reshape(-1, n)
-                integrate_period(self._args, self._scratch, self._q, self._dq, tau, damp, h, 1,
-                                 self._lower, self._upper, self._viscous, self._coulomb, self._mapped, self._a_map,
-                                 self._a_inv, self._hold)
+                self._integrate(tau, damp, h, 1)
                 servos.follow_velocity(dq_start.reshape(self.shape), self._dq.reshape(self.shape))
         servos.tick(self.period_s)
         self.steps += 1

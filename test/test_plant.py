@@ -248,3 +248,16 @@ def test_chain_map_robot_matches_rk4_around_the_public_forward_dynamics():
             dq = dq + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
     assert plant.q == pytest.approx(q, abs=1e-9)
     assert np.max(np.abs(plant.q - [0.2, -0.3])) > 0.01
+
+
+def test_batch_on_two_threads_equals_one_thread_bit_for_bit():
+    rng = np.random.default_rng(3)
+    q0 = rng.uniform(ROBOT.lower * 0.8, ROBOT.upper * 0.8, size=(6, 4))
+    goals = rng.uniform(-0.5, 0.5, size=(6, 4))
+    serial = make_plant(shape=(6, 4), q0=q0)
+    threaded = make_plant(shape=(6, 4), q0=q0, threads=2)
+    for _ in range(200):
+        serial.step(goals)
+        threaded.step(goals)
+    np.testing.assert_array_equal(serial.q, threaded.q)
+    np.testing.assert_array_equal(serial.dq, threaded.dq)
