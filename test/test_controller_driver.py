@@ -55,7 +55,8 @@ def driver_args(rate=RATE, *extra):
 class Loop:
     """Driver + controller + a probe recording joint_states; goals and parameters from the probe."""
 
-    def __init__(self, tmp_path, controller_args=(), rate=RATE, goal_first=None):
+    def __init__(self, tmp_path, controller_args=(), rate=RATE, goal_first=None,
+                 record_references=True):
         self.domain = private_domain()
         saved = os.environ["ROS_DOMAIN_ID"]
         os.environ["ROS_DOMAIN_ID"] = str(self.domain)  # read by the probe's rclpy.init only
@@ -64,9 +65,11 @@ class Loop:
         finally:
             os.environ["ROS_DOMAIN_ID"] = saved
         self.env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain))
+        self.record_references = record_references
         node = self.probe.node
         self.states = self.probe.collect("joint_states", JointState, 200000)
-        self.references = self.probe.collect("reference", JointState, 200000)
+        self.references = (self.probe.collect("reference", JointState, 200000)
+                           if record_references else [])
         self.goal_pub = node.create_publisher(JointState, "goal", LATCHED_QOS)
         self.pose_pub = node.create_publisher(PoseStamped, "goal_pose", LATCHED_QOS)
         self.trajectory_pub = node.create_publisher(JointTrajectory, "trajectory", LATCHED_QOS)
@@ -99,6 +102,8 @@ class Loop:
             self.wait_reference(q)
 
     def wait_reference(self, q, timeout=60.0):
+        if not self.record_references:
+            return
         assert self.probe.wait_until(
             lambda: len(self.references) > 0
             and np.abs(np.array(self.references[-1].position) - q).max() < 1e-9, timeout), \

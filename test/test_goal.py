@@ -1,4 +1,5 @@
 """`omx_goal`: bad input -> exit 2 with one line, timeouts -> 1, settled -> 0, Ctrl-C -> clean."""
+import re
 import signal
 import subprocess
 import sys
@@ -63,35 +64,42 @@ def test_no_controller_times_out_with_exit_1():
 
 @pytest.fixture(scope="module")
 def loop(tmp_path_factory):
-    lp = Loop(tmp_path_factory.mktemp("goal_loop"), ("--params-file", GAINS / "paper_ise.yaml"))
+    lp = Loop(tmp_path_factory.mktemp("goal_loop"), ("--params-file", GAINS / "paper_ise.yaml"),
+              record_references=False)
     yield lp
     assert lp.close() == [0, 0]
 
 
-def test_joint_goal_wait_exits_0_when_settled(loop):
-    result = omx_goal("joint", 0.785, -0.785, -0.785, -0.785, "--wait", "--tolerance", 1e-3,
-                      "--timeout", 30, loop=loop)
+def settled_sample(loop, result):
+    """The joint_states sample at which omx_goal declared the arm settled (its stdout names the
+    stamp), once this test's probe has recorded it (the probe may lag behind on a busy machine)."""
     assert result.returncode == 0, result.stderr
-    assert "settled" in result.stdout
-    _, q, _ = loop.arrays(loop.now() - 0.01)
-    assert np.abs(q[-1] - [0.785, -0.785, -0.785, -0.785]).max() < 1e-3
+    match = re.search(r"settled, error \S+ at sample (\S+) s", result.stdout)
+    assert match, result.stdout
+    stamp = float(match.group(1))
+    assert loop.probe.wait_until(lambda: loop.now() >= stamp, 30.0)
+    t, q, _ = loop.arrays(stamp - 2e-3, stamp + 2e-3)  # that sample, or a neighbour if dropped
+    assert len(t) > 0
+    return q[np.argmin(np.abs(t - stamp))]
+
+
+def test_joint_goal_wait_exits_0_when_settled(loop):
+    goal = np.array([0.785, -0.785, -0.785, -0.785])
+    result = omx_goal("joint", *goal, "--wait", "--tolerance", 1e-3, "--timeout", 30, loop=loop)
+    assert np.abs(settled_sample(loop, result) - goal).max() <= 1e-3
 
 
 def test_pose_goal_wait_exits_0_within_1mm(loop):
-    target = [0.18, -0.06, 0.12]
+    target = np.array([0.18, -0.06, 0.12])
     result = omx_goal("pose", *target, 0.5, "--wait", "--tolerance", 1e-3, "--timeout", 30,
                       loop=loop)
-    assert result.returncode == 0, result.stderr
-    _, q, _ = loop.arrays(loop.now() - 0.01)
-    assert np.linalg.norm(ROBOT.fk(q[-1])[0] - np.array(target)) < 1e-3
+    assert np.linalg.norm(ROBOT.fk(settled_sample(loop, result))[0] - target) <= 1e-3
 
 
 def test_trajectory_wait_exits_0_at_the_last_point(loop):
     result = omx_goal("trajectory", "0.5:0.2,0.1,0.1,0.1", "1.0:0.3,-0.2,0.2,0.0", "--wait",
                       "--timeout", 30, loop=loop)
-    assert result.returncode == 0, result.stderr
-    _, q, _ = loop.arrays(loop.now() - 0.01)
-    assert np.abs(q[-1] - [0.3, -0.2, 0.2, 0.0]).max() < 1e-3
+    assert np.abs(settled_sample(loop, result) - [0.3, -0.2, 0.2, 0.0]).max() <= 1e-3
 
 
 def test_wait_times_out_with_exit_1_when_the_arm_cannot_settle(loop):

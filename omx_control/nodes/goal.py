@@ -203,7 +203,7 @@ class GoalCli(Node):
             if self.settled_since is None:
                 self.settled_since = stamp
             elif stamp - self.settled_since >= SETTLE_WINDOW_S:
-                print(f"{PROGRAM}: settled, error {error:.3g}", flush=True)
+                print(f"{PROGRAM}: settled, error {error:.3g} at sample {stamp:.6f} s", flush=True)
                 request_exit(0)
         else:
             self.settled_since = None
