@@ -159,6 +159,8 @@ class RobotModel:
         qb, single = _as_batch(q, self.n, "q")
         dqb, _ = _as_batch(dq, self.n, "dq")
         taub, _ = _as_batch(tau, self.n, "tau")
+        if not len(qb) == len(dqb) == len(taub):
+            raise ValueError(f"q, dq and tau batch sizes differ: {len(qb)}, {len(dqb)}, {len(taub)}")
         if free is None:
             freeb = np.ones(qb.shape, dtype=np.bool_)
         else:
