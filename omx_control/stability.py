@@ -49,6 +49,15 @@ is better damped (ISE at 1 kHz: ρ = 0.993 at q = (π/4, −π/4, −π/4, −π
 must be judged at the pose the arm is at: the controller checks the first measured pose and the
 current one whenever gains change.
 
+Late commands (real servos: the goal current written d·T after sample k acts from then on, the
+previous one holding until then) shrink the margin: `delay` = d adds the held command to the
+state. (The simulated driver integrates each period at once with the newest command, so in both
+of its modes an answer that arrives before the next period acts as d = 0; the controller checks
+with d = 0.) For
+the ISE gains at 2 kHz, q = 0: ρ = 0.992 at d = 0 and 0.25, 1.005 at d = 0.5, 1.23 at d = 0.75
+(simulated: a 1e-4 rad perturbation decays / stays / grows to 1e-2 rad in 0.4 s); the controller's
+defaults at 1 kHz stay stable over the joint-limit box up to d ≈ 0.5 and not at d = 0.8.
+
 Units: q rad, kp N·m/rad, kd N·m·s/rad, period s, inertia kg·m².
 """
 from __future__ import annotations
@@ -93,11 +102,26 @@ def joint_bound_satisfied(inertia, kp, kd, period):
     return (kd * period / np.asarray(inertia, dtype=float) < 2.0) & (kp * period < 2.0 * kd)
 
 
-def loop_spectral_radius(robot, q, kp, kd, period, law="pdgc"):
+def _zoh(a_c, b_c, tau):
+    """(e^{A τ}, ∫₀^τ e^{A s} ds B) by one block exponential."""
+    m, k = b_c.shape
+    block = np.zeros((m + k, m + k))
+    block[:m, :m] = a_c
+    block[:m, m:] = b_c
+    e = expm(block * tau)
+    return e[:m, :m], e[:m, m:]
+
+
+def loop_spectral_radius(robot, q, kp, kd, period, law="pdgc", delay=0.0):
     """Spectral radius of the exact ZOH discretisation of the closed loop linearised at pose q (n,).
 
-    See the module docstring for the model. kp, kd (n,), period s. Costs one 3n×3n expm.
+    See the module docstring for the model. kp, kd (n,), period s. `delay` (fraction of the
+    period, 0 <= delay < 1): the command computed from sample k takes effect `delay`·T after it
+    (the previous command holds until then), e.g. a realtime driver whose answers arrive
+    0.4 ms into a 1 ms period; 0 is the lockstep driver. Costs one or three 3n×3n expm.
     """
+    if not 0.0 <= delay < 1.0:
+        raise ValueError(f"delay must be a fraction of the period in [0, 1), got {delay}")
     q = np.asarray(q, dtype=float)
     n = q.shape[-1]
     mass_inv = np.linalg.inv(np.asarray(robot.mass_matrix(q)))
@@ -107,16 +131,19 @@ def loop_spectral_radius(robot, q, kp, kd, period, law="pdgc"):
     a_c[n:, :n] = -mass_inv @ dgravity
     b_c = np.zeros((2 * n, n))
     b_c[n:] = mass_inv
-    block = np.zeros((3 * n, 3 * n))
-    block[:2 * n, :2 * n] = a_c
-    block[:2 * n, 2 * n:] = b_c
-    e = expm(block * period)
-    a_d, b_d = e[:2 * n, :2 * n], e[:2 * n, 2 * n:]
     stiffness = np.diag(np.asarray(kp, dtype=float))
     if law in GRAVITY_FEEDBACK_LAWS:
         stiffness = stiffness - dgravity
     gain = np.hstack([stiffness, np.diag(np.asarray(kd, dtype=float))])
-    return float(np.abs(np.linalg.eigvals(a_d - b_d @ gain)).max())
+    if delay == 0.0:
+        a_d, b_d = _zoh(a_c, b_c, period)
+        return float(np.abs(np.linalg.eigvals(a_d - b_d @ gain)).max())
+    # state (x_k, u_{k-1}): u_{k-1} holds for delay·T, then u_k = −K x_k for the rest
+    a_1, b_1 = _zoh(a_c, b_c, delay * period)
+    a_2, b_2 = _zoh(a_c, b_c, (1.0 - delay) * period)
+    top = np.hstack([a_2 @ a_1 - b_2 @ gain, a_2 @ b_1])
+    bottom = np.hstack([-gain, np.zeros((n, n))])
+    return float(np.abs(np.linalg.eigvals(np.vstack([top, bottom]))).max())
 
 
 @dataclass(frozen=True)
@@ -125,6 +152,7 @@ class SampleRateCheck:
 
     stable: bool
     rate_hz: float
+    delay: float                    # fraction of the period before a command takes effect
     spectral_radius: float          # full linearised loop
     joint_radius: np.ndarray        # (n,) per-joint double-integrator loops
     kd_t_over_m: np.ndarray         # (n,) kd T / m_eff, against 2
@@ -135,20 +163,24 @@ class SampleRateCheck:
         j = self.worst_joint
         name = joint_names[j] if joint_names is not None else f"joint {j + 1}"
         verdict = "stable" if self.stable else "UNSTABLE"
-        return (f"PD gains {verdict} at {self.rate_hz:.0f} Hz: sampled-loop spectral radius "
+        lag = f" with commands {self.delay:.2f} period late" if self.delay else ""
+        return (f"PD gains {verdict} at {self.rate_hz:.0f} Hz{lag}: sampled-loop spectral radius "
                 f"{self.spectral_radius:.4f} (must be < 1); worst {name}: kd·T/m_eff = "
                 f"{self.kd_t_over_m[j]:.2f} (per-joint limit 2)")
 
 
-def check_sample_rate(robot, q, kp, kd, rate_hz, law="pdgc"):
-    """Discrete-time stability of PD gains kp, kd (n,) at rate_hz (Hz) at pose q (n,) rad."""
+def check_sample_rate(robot, q, kp, kd, rate_hz, law="pdgc", delay=0.0):
+    """Discrete-time stability of PD gains kp, kd (n,) at rate_hz (Hz) at pose q (n,) rad, with
+    the command taking effect `delay` periods after its sample (0: lockstep; see
+    `loop_spectral_radius`). The per-joint figures are for delay 0."""
     period = 1.0 / float(rate_hz)
     inertia = effective_inertia(robot, q)
     joint_radius = joint_spectral_radius(inertia, kp, kd, period)
-    radius = loop_spectral_radius(robot, q, kp, kd, period, law=law)
+    radius = loop_spectral_radius(robot, q, kp, kd, period, law=law, delay=delay)
     return SampleRateCheck(
         stable=bool(radius < 1.0),
         rate_hz=float(rate_hz),
+        delay=float(delay),
         spectral_radius=radius,
         joint_radius=joint_radius,
         kd_t_over_m=np.asarray(kd, dtype=float) * period / inertia,

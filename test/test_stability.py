@@ -27,8 +27,9 @@ def gains(name):
     return np.array(kp), np.array(kd)
 
 
-def simulated_drift(kp, kd, rate, q_hold, duration=0.4, substeps=4):
-    """Largest |θ − θ_hold| (rad) over the last fifth of a sampled pdgc run holding q_hold."""
+def simulated_drift(kp, kd, rate, q_hold, duration=0.4, substeps=4, late_substeps=0):
+    """Largest |θ − θ_hold| (rad) over the last fifth of a sampled pdgc run holding q_hold; the
+    command of sample k takes effect after `late_substeps` of the period's substeps."""
     period = 1.0 / rate
     h = period / substeps
     q = q_hold + 1e-4 * np.array([1.0, -1.0, 1.0, -1.0])
@@ -36,15 +37,18 @@ def simulated_drift(kp, kd, rate, q_hold, duration=0.4, substeps=4):
     zero = np.zeros(4)
     steps = int(duration * rate)
     drift = []
+    u_previous = saturate(pdgc(ROBOT, q_hold, zero, q_hold, zero, zero, kp, kd), 4.0)
     for _ in range(steps):
-        u = saturate(pdgc(ROBOT, q, dq, q_hold, zero, zero, kp, kd), 4.0)  # held for the period
-        for _ in range(substeps):
+        u_new = saturate(pdgc(ROBOT, q, dq, q_hold, zero, zero, kp, kd), 4.0)  # held (ZOH)
+        for j in range(substeps):
+            u = u_previous if j < late_substeps else u_new
             k1v, k1a = dq, ROBOT.forward_dynamics(q, dq, u)
             k2v, k2a = dq + h / 2 * k1a, ROBOT.forward_dynamics(q + h / 2 * k1v, dq + h / 2 * k1a, u)
             k3v, k3a = dq + h / 2 * k2a, ROBOT.forward_dynamics(q + h / 2 * k2v, dq + h / 2 * k2a, u)
             k4v, k4a = dq + h * k3a, ROBOT.forward_dynamics(q + h * k3v, dq + h * k3a, u)
             q = q + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
             dq = dq + h / 6 * (k1a + 2 * k2a + 2 * k3a + k4a)
+        u_previous = u_new
         drift.append(np.abs(q - q_hold).max())
     return max(drift[-steps // 5:])
 
@@ -119,3 +123,16 @@ def test_max_stable_period_of_the_ise_gains_is_half_a_millisecond_at_q0():
     assert period == pytest.approx(0.503e-3, abs=0.005e-3)
     assert stability.loop_spectral_radius(ROBOT, Q_START, kp, kd, 0.99 * period) < 1.0
     assert stability.loop_spectral_radius(ROBOT, Q_START, kp, kd, 1.01 * period) > 1.0
+
+
+def test_late_commands_shrink_the_margin_as_the_delay_model_predicts():
+    """Realtime driver: the answer lands d·T into the period. ISE gains at 2 kHz, q = 0: stable
+    at d = 0 (ρ 0.992), unstable at d = 0.75 (ρ 1.23) — and so is the simulated loop."""
+    kp, kd = gains("ise")
+    on_time = stability.check_sample_rate(ROBOT, Q_START, kp, kd, 2000.0)
+    late = stability.check_sample_rate(ROBOT, Q_START, kp, kd, 2000.0, delay=0.75)
+    assert on_time.stable and not late.stable
+    assert late.spectral_radius == pytest.approx(1.23, abs=0.01)
+    assert "0.75 period late" in late.message()
+    assert simulated_drift(kp, kd, 2000, Q_START) < 1e-5
+    assert simulated_drift(kp, kd, 2000, Q_START, late_substeps=3) > 1e-3
