@@ -1,6 +1,14 @@
-"""Joint references: the 4-5-6-7 interpolating polynomial and moves built on it (seed 000 §IV.A).
+"""Joint references θd(t), θ̇d(t), θ̈d(t) for the control laws.
 
-All angles in rad, times in s. Functions broadcast over leading axes.
+- `poly4567`, `PolynomialMove`: the 4-5-6-7 interpolating polynomial and moves built on it
+  (seed 000 §IV.A); `StepReference`: a set point (seed 000 §IV.B's step); `move_to`: the
+  controller's `goal_duration` rule (0 = step, > 0 = 4-5-6-7 move).
+- `TrajectoryReference`: JointTrajectory-style points, quintic / cubic Hermite / linear between
+  them depending on whether accelerations / velocities are given.
+- `ReferenceSchedule`: the controller's current reference and the rules for replacing it.
+
+Every reference has `sample(t) -> (θd, θ̇d, θ̈d)`, `final_position` and `end_time`. All angles in
+rad, times in s; `sample` broadcasts over leading axes of t.
 """
 from __future__ import annotations
 
