@@ -6,7 +6,7 @@ forward dynamics the plant integrates: a batch from Python, a population of arms
     .venv/bin/python bench/bench_dynamics.py [--batch 10000] [--repeat 5] [--arms 100] [--compile]
 Prints µs per configuration (best of --repeat, CPU time of this thread: other developers load the machine) and
 the ratios. --compile also measures numba's first compile in a fresh cache directory (a new CI clone) and the
-cache load of a second process.
+cache load of a second process (CPU time).
 """
 from __future__ import annotations
 
@@ -56,24 +56,26 @@ def _single_calls(calls, q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mas
 
 _COMPILE_PROBE = """
 import time, numpy as np
-t0 = time.perf_counter()
 from omx_control.model import load_robot
 robot = load_robot("omx_x")
 q = np.zeros((3, robot.n))
-t1 = time.perf_counter()
+t0 = time.process_time()
 robot.dynamics_terms(q, q); robot.gravity_jacobian(q); robot.forward_dynamics(q, q, q); robot.frame_placement(q)
-t2 = time.perf_counter()
+t1 = time.process_time()
+robot.dynamics_terms(q[0], q[0]); robot.gravity_jacobian(q[0]); robot.forward_dynamics(q[0], q[0], q[0])
+t2 = time.process_time()
 print(f"{t1 - t0:.2f} {t2 - t1:.2f}")
 """
 
 
 def compile_times():
-    """(first compile s, cache load s) of the RobotModel kernels, in a fresh NUMBA_CACHE_DIR."""
+    """CPU s of numba's first compile of the RobotModel kernels in a fresh NUMBA_CACHE_DIR (batch calls, then
+    single-configuration calls), and of loading them from that cache in a second process."""
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        out = [subprocess.run([sys.executable, "-c", _COMPILE_PROBE], env=env, check=True, capture_output=True,
-                              text=True).stdout.split() for _ in range(2)]
-    return float(out[0][1]), float(out[1][1])
+        out = [[float(x) for x in subprocess.run([sys.executable, "-c", _COMPILE_PROBE], env=env, check=True,
+                                                 capture_output=True, text=True).stdout.split()] for _ in range(2)]
+    return out[0], sum(out[1])
 
 
 def main():
@@ -154,8 +156,9 @@ def main():
     target = rows[0][2] / rows[0][1]
     print(f"target B+C+G >= 3x: {'met' if target >= 3 else 'NOT met'} ({target:.2f}x)")
     if args.compile:
-        first, load = compile_times()
-        print(f"numba: first compile of the RobotModel kernels {first:.1f} s (fresh cache), cache load {load:.2f} s")
+        (batch, single), load = compile_times()
+        print(f"numba, CPU s: first compile of the RobotModel kernels {batch:.1f} (batch) + {single:.1f} "
+              f"(one configuration) in a fresh cache; loading them from the cache {load:.2f}")
 
 
 if __name__ == "__main__":
