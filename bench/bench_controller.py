@@ -137,6 +137,9 @@ def main():
     node.create_subscription(JointState, "joint_states", recorder(arrivals["state"]), SENSOR_QOS)
     node.create_subscription(JointState, "goal_current", recorder(arrivals["command"]), COMMAND_QOS)
     node.create_subscription(JointState, "echo", recorder(arrivals["echo"]), COMMAND_QOS)
+    # goal_current has two readers (the driver and this probe): give the echo two as well, since a
+    # publish costs per matched reader (~85 µs each here with Fast DDS)
+    node.create_subscription(JointState, "echo", lambda msg: None, COMMAND_QOS)
     goal = node.create_publisher(JointState, "goal", LATCHED_QOS)
     executor = EventsExecutor()
     executor.add_node(node)

@@ -181,7 +181,7 @@ class Controller(Node):
         self.create_subscription(PoseStamped, "goal_pose", self.on_goal_pose, runtime.LATCHED_QOS)
         self.create_subscription(JointTrajectory, "trajectory", self.on_trajectory,
                                  runtime.LATCHED_QOS)
-        self._timer = self.create_timer(0.05, self.housekeeping,
+        self._timer = self.create_timer(0.1, self.housekeeping,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"ready: law {self.law_name}, robot {self.robot.name}, output {self.interface}, "
