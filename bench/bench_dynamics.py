@@ -122,7 +122,7 @@ def main():
     rows.append(("FD batch", best_of(args.repeat, lambda: robot.forward_dynamics(q, dq, tau)), aba))
     print(f"OM-X, batch of {args.batch} configurations, best of {args.repeat} (thread CPU time); baseline = "
           f"Pinocchio {pin.__version__} called once per configuration from Python; lanes per chunk "
-          f"{dynamics.LANES}")
+          f"{dynamics.lane_count(args.batch)}")
     print(f"{'quantity':<18} {'omx_control µs/config':>22} {'Pinocchio loop µs/config':>25} {'speed-up':>9}")
     for name, ours, theirs in rows:
         print(f"{name:<18} {ours * per:>22.3f} {theirs * per:>25.3f} {theirs / ours:>8.2f}x")
@@ -132,7 +132,7 @@ def main():
     arms, stages = args.arms, 400
     qp, dqp, taup = q[:arms].copy(), dq[:arms].copy(), tau[:arms].copy()
     freep, ddqp = np.ones((arms, robot.n), dtype=np.bool_), np.empty((arms, robot.n))
-    ws = dynamics.make_lane_workspace(robot.n)
+    ws = dynamics.make_lane_workspace(robot.n, arms)
     _population_stages(1, qp, dqp, taup, freep, *kernel_args, ddqp, ws)
     ours = best_of(args.repeat, lambda: _population_stages(stages, qp, dqp, taup, freep, *kernel_args, ddqp, ws))
     print(f"{'FD population':<18} {ours / (stages * arms) * 1e6:>22.3f} {aba * per:>25.3f} "

@@ -6,7 +6,7 @@ import pytest
 
 from omx_control.model import dynamics, load_robot
 
-N = 2 * dynamics.LANES + 3      # two full chunks and a padded one
+N = 2 * dynamics.LANES + 3      # three chunks, the last one padded
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +28,9 @@ def test_padded_chunks_give_the_single_configuration_results_bit_for_bit(omx, sa
     b, c, g = omx.dynamics_terms(q, dq)
     dg = omx.gravity_jacobian(q)
     ddq = omx.forward_dynamics(q, dq, tau)
-    for i in (0, dynamics.LANES - 1, dynamics.LANES, N - 2, N - 1):    # chunk edges and the padded tail
+    lanes = dynamics.lane_count(N)
+    assert N > 2 * lanes and N % lanes != 0     # several chunks, the last one padded
+    for i in (0, lanes - 1, lanes, N - 2, N - 1):    # chunk edges and the padded tail
         bi, ci, gi = omx.dynamics_terms(q[i], dq[i])
         assert np.array_equal(bi, b[i]) and np.array_equal(ci, c[i]) and np.array_equal(gi, g[i])
         assert np.array_equal(omx.gravity_jacobian(q[i]), dg[i])
@@ -36,7 +38,7 @@ def test_padded_chunks_give_the_single_configuration_results_bit_for_bit(omx, sa
 
 
 def test_a_short_batch_equals_the_same_rows_of_a_long_one(omx, samples):
-    """A batch of 3 runs one chunk of 8 lanes, the long batch chunks of LANES: same numbers."""
+    """A batch of 3 runs one chunk of 8 lanes, the long batch wider chunks: same numbers."""
     q, dq, tau = samples
     assert np.array_equal(omx.forward_dynamics(q[5:8], dq[5:8], tau[5:8]), omx.forward_dynamics(q, dq, tau)[5:8])
     assert np.array_equal(omx.mass_matrix(q[5:8]), omx.mass_matrix(q)[5:8])
@@ -65,7 +67,7 @@ def test_population_kernel_for_numba_callers_matches_the_model(omx, samples):
     q, dq, tau = samples
     free = np.ones(q.shape, dtype=np.bool_)
     ddq = np.empty_like(q)
-    ws = dynamics.make_lane_workspace(omx.n)
+    ws = dynamics.make_lane_workspace(omx.n, len(q))
     dynamics.forward_dynamics_many(q, dq, tau, free, *omx._args(), omx.gravity_vector, ddq, ws)
     assert np.array_equal(ddq, omx.forward_dynamics(q, dq, tau))
 

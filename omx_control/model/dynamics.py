@@ -18,13 +18,13 @@ and every arithmetic statement is an innermost `for l in range(L)` over contiguo
 into SIMD instructions (AVX-512: 8 lanes per instruction). The lane kernels are compiled with LLVM `noalias`
 array arguments (_NoAliasCompiler), without which no lane loop vectorises. L = len(lanes), the lane marker
 ws[0] of a workspace, compiles two ways from the same source:
-* an array (`lane_marker(N)`, `make_lane_workspace`): L known at run time, LANES = 32 for batches; the lane
+* an array (`lane_marker(N)`, `make_lane_workspace`): L known at run time (`lane_count`, up to LANES); the lane
   loops vectorise (a constant L would be unrolled into scalar code instead);
 * the tuple ONE_LANE (`make_workspace`): L = 1 known at compile time, every lane loop disappears and the
   code is as compact as scalar code — one configuration per call (controllers, the plant's RK4 stages).
 Per lane the arithmetic is the same sequence of IEEE operations whatever L (no fastmath, no FMA contraction,
 scalar libm sin/cos), so a lone configuration and the same one inside a batch give bit-identical results.
-Batches are cut into chunks of L, the last one padded by repeating its last sample.
+Batches are cut into equal chunks of L (a multiple of 8), the last one padded by repeating its last sample.
 
 `RobotModel` (robot.py) is the public face; the free functions here take the packed `Chain` arrays.
 q in rad, q̇ in rad/s, torques in N·m, B in kg·m².
@@ -50,7 +50,7 @@ class _NoAliasCompiler(nb.core.compiler.Compiler):
 
 _LANE = dict(_JIT, pipeline_class=_NoAliasCompiler)
 
-LANES = 32  # batch chunk width (the vectorised main loop is 8 lanes x 4)
+LANES = 128  # widest chunk (wider chunks amortise the loop overheads: measured best from 16 to 128)
 
 
 @nb.njit(**_JIT)
@@ -88,10 +88,19 @@ def _workspace(n, lanes):
 ONE_LANE = (0.0,)   # lane marker of one configuration: L = 1 known at compile time (compact scalar code)
 
 
+@nb.njit(**_JIT)
+def lane_count(num):
+    """Chunk width L for a batch of num configurations: as few chunks of at most LANES as possible, L the
+    even share rounded up to a multiple of 8 (the SIMD width), so that padding stays below 8 per chunk."""
+    chunks = max(1, (num + LANES - 1) // LANES)
+    share = (num + chunks - 1) // chunks
+    return (share + 7) // 8 * 8
+
+
 def lane_marker(num):
-    """Lane marker for a batch of num configurations: an array of LANES, or of num rounded up to a multiple
-    of 8 if smaller (L known at run time: vectorised code)."""
-    return np.empty(min(LANES, -(-num // 8) * 8))
+    """Lane marker for a batch of num configurations: an array of lane_count(num) (L known at run time:
+    vectorised code)."""
+    return np.empty(lane_count(num))
 
 
 @nb.njit(**_JIT)
@@ -101,9 +110,10 @@ def make_workspace(n):
 
 
 @nb.njit(**_JIT)
-def make_lane_workspace(n):
-    """Workspace for chunks of LANES configurations (L known at run time): `forward_dynamics_many`."""
-    return _workspace(n, np.empty(LANES))
+def make_lane_workspace(n, num=LANES):
+    """Workspace for a population of num configurations (chunks of lane_count(num), L known at run time):
+    `forward_dynamics_many`."""
+    return _workspace(n, np.empty(lane_count(num)))
 
 
 # Joint kinds (Chain.joint_kind): axis code 0/1/2 = ±x/±y/±z of the joint frame (sign in JOINT_NEGATIVE), 3 = any
@@ -555,7 +565,7 @@ def end_effector_batch(q, kind, joint_xyz, joint_rot, axis, com, inertia, ee_xyz
     """End-effector position (N,3) and orientation (N,3,3) in the world frame, by the chain."""
     num, n = q.shape
     (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, cs, qw, dqw, tw, fw, bw, cw, gw, dgw,
-     aw) = _workspace(n, np.empty(min(LANES, num)))
+     aw) = _workspace(n, np.empty(lane_count(num)))
     L = len(lanes)
     for s0 in range(0, num, L):
         count = min(L, num - s0)
