@@ -84,3 +84,12 @@ def test_plant_kernel_contract_fills_ddq_and_b_c_g(omx, samples):
         bi, ci, gi = omx.dynamics_terms(q[i], dq[i])
         assert np.array_equal(b, bi) and np.array_equal(c, ci) and np.array_equal(g, gi)
         assert np.array_equal(ddq, omx.forward_dynamics(q[i], dq[i], tau[i]))
+
+
+def test_inline_sin_cos_of_the_lane_kernels_agree_with_libm():
+    """The kernels compute sin/cos inline (vectorisable): |error| <= 2.3e-16 against numpy/libm, |q| <= 1e4 rad."""
+    x = np.concatenate([np.linspace(-20.0, 20.0, 8001), np.random.default_rng(9).uniform(-1e4, 1e4, 2000),
+                        np.pi / 2 * np.arange(-8, 9), [0.0, -0.0, 1e-300]])
+    s, c = np.array([dynamics._sin_cos(v) for v in x]).T
+    assert np.abs(s - np.sin(x)).max() <= 2.3e-16
+    assert np.abs(c - np.cos(x)).max() <= 2.3e-16

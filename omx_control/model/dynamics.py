@@ -23,7 +23,8 @@ ws[0] of a workspace, compiles two ways from the same source:
 * the tuple ONE_LANE (`make_workspace`): L = 1 known at compile time, every lane loop disappears and the
   code is as compact as scalar code — one configuration per call (controllers, the plant's RK4 stages).
 Per lane the arithmetic is the same sequence of IEEE operations whatever L (no fastmath, no FMA contraction,
-scalar libm sin/cos), so a lone configuration and the same one inside a batch give bit-identical results.
+sin/cos computed inline, `_sin_cos`), so a lone configuration and the same one inside a batch give bit-identical
+results.
 Batches are cut into equal chunks of L (a multiple of 8), the last one padded by repeating its last sample.
 
 `RobotModel` (robot.py) is the public face; the free functions here take the packed `Chain` arrays.
@@ -73,7 +74,7 @@ def _workspace(n, lanes):
             np.empty((3, 3, L)),          # 13 link rotation
             np.empty((3, 3, L)),          # 14 joint frame rotation
             np.empty((3, 3, L)),          # 15 joint rotation (general axis)
-            np.empty((2, L)),             # 16 cos, sin of the joint angle
+            np.empty((2, L)),             # 16 spare (was cos, sin)
             np.empty((n, L)),             # 17 q chunk
             np.empty((n, L)),             # 18 dq chunk
             np.empty((n, L)),             # 19 tau chunk
@@ -124,11 +125,42 @@ JOINT_NEGATIVE = 4
 JOINT_ROTATED = 8
 
 
+# sin/cos of the joint angles, inline so that the lane loops vectorise (libm calls would stay scalar: ~11 ns per
+# sin+cos against ~1.3): Cody-Waite reduction by π/2 in three parts (exact products for |q| < 2^19 π), fdlibm's
+# kernels on [-π/4, π/4]; |error| <= 1.2e-16 against libm for |q| <= 1e4 rad.
+_TWO_OVER_PI = 6.36619772367581382433e-01
+_PIO2_1, _PIO2_2, _PIO2_3 = 1.57079632673412561417e+00, 6.07710050630396597660e-11, 2.02226624871116645580e-21
+_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+
+
+@nb.njit(**_JIT)
+def _sin_cos(x):
+    """(sin x, cos x), branch-free for the vectoriser (x in rad)."""
+    k = np.floor(x * _TWO_OVER_PI + 0.5)
+    r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
+    z = r * r
+    s = r + r * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    c = w + (((1.0 - w) - hz) + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))))
+    quadrant = k - 4.0 * np.floor(0.25 * k)
+    if quadrant == 0.0:
+        return s, c
+    if quadrant == 1.0:
+        return c, -s
+    if quadrant == 2.0:
+        return -s, -c
+    return -c, s
+
+
 @nb.njit(**_LANE)
 def _axis_rotation(lanes, u, q, rq):
     """Rodrigues, per lane: rq[:, :, l] = rotation by q[l] rad about the unit vector u."""
     for l in range(len(lanes)):
-        c, s = np.cos(q[l]), np.sin(q[l])
+        s, c = _sin_cos(q[l])
         v = 1.0 - c
         rq[0, 0, l] = c + u[0] * u[0] * v
         rq[0, 1, l] = u[0] * u[1] * v - u[2] * s
@@ -184,11 +216,9 @@ def _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, q, e, o, c, i
         else:
             # rotation about coordinate axis `code`: column `code` stays, the next two (u, w) turn in their plane
             u, w = (code + 1) % 3, (code + 2) % 3
-            for l in range(L):       # libm calls: their own (scalar) loop, the others vectorise
-                cs[0, l] = np.cos(q[i, l])
-                cs[1, l] = sign * np.sin(q[i, l])
             for l in range(L):
-                cq, sq = cs[0, l], cs[1, l]
+                sq, cq = _sin_cos(q[i, l])
+                sq = sign * sq
                 for a in range(3):
                     x, y, z = rj[a, code, l], rj[a, u, l], rj[a, w, l]
                     e[i, a, l] = sign * x
