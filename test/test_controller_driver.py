@@ -179,7 +179,8 @@ def test_table4_ise_row_within_10_percent(tmp_path):
     """Seed 000 Table IV, row ISE: paper_ise.yaml, step q = 0 -> (π/4, −π/4, −π/4, −π/4), t in
     [0, 1] s: IAE, ISE, ITAE, ITSE within 10 % of 0.2232, 0.1280, 0.0120, 0.0047, and the final
     error below 1e-3 rad at 1 s."""
-    lp = Loop(tmp_path, ("--params-file", GAINS / "paper_ise.yaml"), goal_first=STEP)
+    lp = Loop(tmp_path, ("--params-file", GAINS / "paper_ise.yaml"), goal_first=STEP,
+              record_references=False)  # a lighter probe: it must not drop a sample here
     try:
         lp.run_for(1.2)
         t, q, dq = lp.arrays()
@@ -187,6 +188,9 @@ def test_table4_ise_row_within_10_percent(tmp_path):
         assert lp.close() == [0, 0]
     moving = np.flatnonzero(np.abs(q).max(axis=1) > 1e-9)
     t0 = t[moving[0] - 1]  # the step was applied from the last sample at rest
+    window = (t >= t0) & (t <= t0 + 1.0)
+    assert np.diff(t[window]).max() < 1.5 / RATE and t[moving[0]] - t0 < 1.5 / RATE, \
+        "the probe dropped joint_states samples: the indices cannot be computed"
     got = metrics.performance_indices(t, STEP - q, de=-dq, t0=t0, tf=t0 + 1.0)
     paper = {"IAE": 0.2232, "ISE": 0.1280, "ITAE": 0.0120, "ITSE": 0.0047}
     for key, value in paper.items():
