@@ -163,6 +163,9 @@ def main():
         spin_for(2.0)  # warm-up
         for store in arrivals.values():
             store.clear()
+        deadline = time.monotonic() + 30
+        while goal.get_subscription_count() == 0 and time.monotonic() < deadline:
+            spin_for(0.05)
         t0 = time.monotonic()
         step = [0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483]
         goal.publish(joint_state(NAMES, 0, position=step))

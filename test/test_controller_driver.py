@@ -52,16 +52,41 @@ def driver_args(rate=RATE, *extra):
             "-p", "command_timeout:=2.0", *extra)
 
 
+class FastProbe(Probe):
+    """conftest's Probe on rclpy's EventsExecutor: several times less Python work per message,
+    so the probe keeps up with a 4 kHz lockstep loop on a busy machine (the driver's writer keeps
+    only 100 samples for a reader that lags)."""
+
+    def __init__(self, name="fast_probe"):  # noqa: D107 - same attributes as Probe.__init__
+        import threading
+
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.experimental import EventsExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        self.context = Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(f"{name}_{os.getpid()}_{id(self) % 100000}",
+                                      context=self.context)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name=f"{name}-spin", daemon=True)
+        self._thread.start()
+
+
 class Loop:
     """Driver + controller + a probe recording joint_states; goals and parameters from the probe."""
 
     def __init__(self, tmp_path, controller_args=(), rate=RATE, goal_first=None,
                  record_references=True):
+        tmp_path.mkdir(parents=True, exist_ok=True)
         self.domain = private_domain()
         saved = os.environ["ROS_DOMAIN_ID"]
         os.environ["ROS_DOMAIN_ID"] = str(self.domain)  # read by the probe's rclpy.init only
         try:
-            self.probe = Probe("loop_probe")
+            self.probe = FastProbe("loop_probe")
         finally:
             os.environ["ROS_DOMAIN_ID"] = saved
         self.env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain))
@@ -74,8 +99,6 @@ class Loop:
         self.pose_pub = node.create_publisher(PoseStamped, "goal_pose", LATCHED_QOS)
         self.trajectory_pub = node.create_publisher(JointTrajectory, "trajectory", LATCHED_QOS)
         self.set_client = node.create_client(SetParameters, "/pdgc_controller/set_parameters")
-        if goal_first is not None:
-            self.goal(goal_first, wait=False)
         time.sleep(0.5)  # discovery: nobody else may publish joint_states on this domain
         if node.count_publishers("joint_states"):
             pytest.fail(f"ROS domain {self.domain} already has a joint_states publisher")
@@ -85,6 +108,10 @@ class Loop:
         assert self.probe.wait_until(lambda: len(self.states) > 0, 60.0), self.driver.stderr
         self.controller = start(tmp_path, "controller", "omx_controller", "--ros-args",
                                 *controller_args, env=self.env)
+        for publisher in (self.goal_pub, self.pose_pub, self.trajectory_pub):
+            assert self.probe.wait_for_subscribers(publisher, timeout=60.0), self.controller.stderr
+        if goal_first is not None:  # as early as possible: the arm holds its start until then
+            self.goal(goal_first, wait=False)
         assert self.probe.wait_until(lambda: len(self.states) > 10, 60.0), \
             self.driver.stderr + self.controller.stderr
 
@@ -179,18 +206,21 @@ def test_table4_ise_row_within_10_percent(tmp_path):
     """Seed 000 Table IV, row ISE: paper_ise.yaml, step q = 0 -> (π/4, −π/4, −π/4, −π/4), t in
     [0, 1] s: IAE, ISE, ITAE, ITSE within 10 % of 0.2232, 0.1280, 0.0120, 0.0047, and the final
     error below 1e-3 rad at 1 s."""
-    lp = Loop(tmp_path, ("--params-file", GAINS / "paper_ise.yaml"), goal_first=STEP,
-              record_references=False)  # a lighter probe: it must not drop a sample here
-    try:
-        lp.run_for(1.2)
-        t, q, dq = lp.arrays()
-    finally:
-        assert lp.close() == [0, 0]
-    moving = np.flatnonzero(np.abs(q).max(axis=1) > 1e-9)
-    t0 = t[moving[0] - 1]  # the step was applied from the last sample at rest
-    window = (t >= t0) & (t <= t0 + 1.0)
-    assert np.diff(t[window]).max() < 1.5 / RATE and t[moving[0]] - t0 < 1.5 / RATE, \
-        "the probe dropped joint_states samples: the indices cannot be computed"
+    for attempt in range(3):  # a probe that dropped samples measured nothing: run again
+        lp = Loop(tmp_path / f"run{attempt}", ("--params-file", GAINS / "paper_ise.yaml"),
+                  goal_first=STEP, record_references=False)
+        try:
+            lp.run_for(1.2)
+            t, q, dq = lp.arrays()
+        finally:
+            assert lp.close() == [0, 0]
+        moving = np.flatnonzero(np.abs(q).max(axis=1) > 1e-9)
+        t0 = t[moving[0] - 1]  # the step was applied from the last sample at rest
+        window = (t >= t0) & (t <= t0 + 1.0)
+        if np.diff(t[window]).max() < 1.5 / RATE and t[moving[0]] - t0 < 1.5 / RATE:
+            break
+    else:
+        pytest.fail("the probe dropped joint_states samples in 3 runs: no indices to compare")
     got = metrics.performance_indices(t, STEP - q, de=-dq, t0=t0, tf=t0 + 1.0)
     paper = {"IAE": 0.2232, "ISE": 0.1280, "ITAE": 0.0120, "ITSE": 0.0047}
     for key, value in paper.items():

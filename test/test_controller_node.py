@@ -127,7 +127,8 @@ def controller(tmp_path_factory, probe):
                  "--ros-args", "--params-file", GAINS / "paper_ise.yaml",
                  "-p", "stale_timeout:=30.0")
     assert wait_for_log(proc, "ready", 30.0), proc.stderr
-    assert probe.wait_for_subscribers(probe.states, timeout=20.0)
+    for publisher in (probe.states, probe.goal, probe.goal_pose, probe.trajectory):
+        assert probe.wait_for_subscribers(publisher, timeout=20.0)
     # first state: the controller's clock epoch and hold position
     assert probe.exchange(np.zeros(4)) is not None, proc.stderr
     yield proc
@@ -328,6 +329,7 @@ def test_stalled_lockstep_driver_resumes_with_the_goal_kept(launch):
     try:
         assert wait_for_log(proc, "ready", 30.0), proc.stderr
         assert probe.wait_for_subscribers(probe.states, timeout=20.0)
+        assert probe.wait_for_subscribers(probe.goal, timeout=20.0)
         period = 250_000
         assert probe.exchange(np.zeros(4), stamp_ns=0) is not None
         probe.goal.publish(joint_state(NAMES, 0, position=[0.2, 0.2, 0.2, 0.2]))

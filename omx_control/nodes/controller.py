@@ -177,10 +177,12 @@ class Controller(Node):
         self.pub_reference = self.create_publisher(JointState, "reference", runtime.COMMAND_QOS)
         self.create_subscription(JointState, "joint_states", self.on_joint_states,
                                  runtime.SENSOR_QOS)
-        self.create_subscription(JointState, "goal", self.on_goal, runtime.LATCHED_QOS)
-        self.create_subscription(PoseStamped, "goal_pose", self.on_goal_pose, runtime.LATCHED_QOS)
+        # GOAL_QOS (reliable, volatile) matches volatile publishers (ros2 topic pub, user code)
+        # as well as latched ones (omx_goal)
+        self.create_subscription(JointState, "goal", self.on_goal, runtime.GOAL_QOS)
+        self.create_subscription(PoseStamped, "goal_pose", self.on_goal_pose, runtime.GOAL_QOS)
         self.create_subscription(JointTrajectory, "trajectory", self.on_trajectory,
-                                 runtime.LATCHED_QOS)
+                                 runtime.GOAL_QOS)
         self._timer = self.create_timer(0.1, self.housekeeping,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
