@@ -300,5 +300,10 @@ class ReferenceSchedule:
         reference = TrajectoryReference(time_from_start, positions, velocities, accelerations,
                                         t0=t_start, start=start)
         self.check_limits(reference.positions, "trajectory")
+        # Hermite segments can overshoot their points: check the path too (1 ms grid, <= 20000)
+        span = reference.end_time - reference.times[0]
+        grid = np.linspace(reference.times[0], reference.end_time,
+                           int(min(max(span / 1e-3, 2), 20000)) + 1)
+        self.check_limits(reference.sample(grid)[0], "trajectory path")
         self.active = reference
         return reference

@@ -175,3 +175,14 @@ def test_schedule_trajectory_starts_from_the_current_reference():
     with pytest.raises(ValueError, match="trajectory puts joint2"):
         schedule.trajectory([1.0], [[0.0, 2.0, 0.0, 0.0]], None, None, 4.0, 4.0)
     assert schedule.sample(4.0)[0] == pytest.approx([0.4, 0, 0, 0])
+
+
+def test_schedule_refuses_a_trajectory_whose_interpolation_leaves_the_limits():
+    """Points inside the limits, but a large velocity at the first point makes the cubic segment
+    overshoot joint2's 1.5 rad limit between them."""
+    schedule = ReferenceSchedule(LOWER, UPPER, NAMES)
+    schedule.hold(np.zeros(4), 0.0)
+    with pytest.raises(ValueError, match="trajectory path puts joint2"):
+        schedule.trajectory([1.0, 2.0], [[0.0, 1.4, 0.0, 0.0], [0.0, 1.4, 0.0, 0.0]],
+                            [[0.0, 3.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]], None, 0.0, 0.0)
+    assert schedule.sample(1.0)[0] == pytest.approx(np.zeros(4))
