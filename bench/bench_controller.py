@@ -2,8 +2,8 @@
 
     .venv/bin/python bench/bench_controller.py [--duration 60] [--rate 1000]
 
-Runs `omx_driver` (realtime, ideal motor), `omx_controller` (config/controller.yaml defaults: the
-Table III ITAE gains, stable sampled at 1 kHz along the π/4 step) and, as the baseline in the same
+Runs `omx_driver` (realtime, ideal motor), `omx_controller` (config/controller.yaml defaults: gains
+stable sampled at 1 kHz at every pose, see that file) and, as the baseline in the same
 run on the same samples, a trivial echo node (this file with --echo: joint_states -> `echo`, same
 stamp, nothing computed) built on the same runtime (run_node, EventsExecutor, joint_state).
 This process records, for every joint_states stamp, when the state, its goal_current and its echo
@@ -12,6 +12,8 @@ arrived (wall clock, the driver's stamps are wall time in realtime mode).
 Figures: latency = arrival of the answer − the state's stamp (p50, p99, p99.9, max), and the
 fraction of states without an answer. Targets (issue 4): controller p99 <= 1 ms, <= 0.1 % missed.
 The π/4 step and the return are commanded during the run, so the law works on a moving arm.
+On a loaded machine the realtime driver misses periods (it then integrates two with one command:
+an effective 500 Hz loop) and the controller may warn that its gains are unstable at that rate.
 """
 from __future__ import annotations
 
