@@ -12,6 +12,7 @@ $(STAMP): setup.py setup.cfg package.xml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[test]'
+	$(PY) -m omx_control.cli.precompile
 	touch $(STAMP)
 
 demo: $(STAMP)

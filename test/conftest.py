@@ -51,6 +51,14 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("filterwarnings", "ignore:module 'sre_:DeprecationWarning")
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Fill numba's kernel cache before any test starts a node: on an empty cache (a fresh clone) every node
+    process would compile the kernels itself for ~30 s of CPU, two at once on two cores."""
+    from omx_control.cli.precompile import precompile
+
+    precompile(verbose=False)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def ros_domain() -> int:
     """This session's ROS_DOMAIN_ID (set at conftest import; re-asserted here)."""

@@ -1,0 +1,58 @@
+"""`python -m omx_control.cli.precompile`: compile every numba kernel once and store it in numba's cache.
+
+numba compiles the model, plant and servo kernels on first use (about 30 s of CPU on this 2-core machine) and
+caches them next to the sources; later processes load them in ~0.4 s. `make` runs this right after installing,
+and the test session runs it before any node starts, so no node spends its start-up compiling (two nodes
+started together on an empty cache would each compile for half a minute).
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+
+def precompile(verbose: bool = True) -> float:
+    """Run every kernel entry point once (single configuration and batch, ideal and dc_motor plant); returns
+    the wall time in s."""
+    from omx_sim_driver.plant import Plant
+    from omx_sim_driver.servo import ServoBank, load_servo_params
+
+    from ..model import load_robot
+
+    start = time.perf_counter()
+    for name in ("omx_x", "chen2003"):
+        robot = load_robot(name)
+        one, many = np.zeros(robot.n), np.zeros((16, robot.n))
+        for q in (one, many):
+            robot.dynamics_terms(q, q)
+            robot.mass_matrix(q)
+            robot.gravity(q)
+            robot.gravity_jacobian(q)
+            robot.forward_dynamics(q, q, q)
+            robot.frame_placement(q)
+        if robot.chain_map is None:
+            robot.forward_dynamics(one, one, one, free=np.ones(robot.n, dtype=bool))
+        for motor in ("ideal", "dc_motor"):
+            for shape in ((robot.n,), (4, robot.n)):
+                servos = ServoBank(load_servo_params("xm430_w350"), shape, motor_model=motor)
+                plant = Plant(robot, servos, rate_hz=1000.0, substeps=1)
+                plant.warm_up()
+                plant.step(np.zeros(shape))
+    elapsed = time.perf_counter() - start
+    if verbose:
+        print(f"omx_control: numba kernels ready ({elapsed:.1f} s)", file=sys.stderr)
+    return elapsed
+
+
+def main() -> int:
+    try:
+        precompile()
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
