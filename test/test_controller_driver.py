@@ -89,6 +89,18 @@ class Loop:
             self.probe = FastProbe("loop_probe")
         finally:
             os.environ["ROS_DOMAIN_ID"] = saved
+        self.driver = self.controller = None
+        try:
+            self._start(tmp_path, controller_args, rate, goal_first, record_references)
+        except BaseException:
+            # a failed start must not leave a live DDS participant (rclpy aborts the interpreter at exit)
+            for proc in (self.controller, self.driver):
+                if proc is not None:
+                    proc.stop()
+            self.probe.close()
+            raise
+
+    def _start(self, tmp_path, controller_args, rate, goal_first, record_references):
         self.env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain))
         self.record_references = record_references
         node = self.probe.node
