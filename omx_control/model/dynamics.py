@@ -519,10 +519,7 @@ def evaluate_batch(what, q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mas
                         dg[s0 + l, i, j] = dgw[i, j, l]
         if fd:
             _load(tau, s0, count, tw)
-            for l in range(L):
-                s = s0 + (l if l < count else count - 1)
-                for i in range(n):
-                    fw[i, l] = free[s, i]
+            _load(free, s0, count, fw)
             _rhs(lanes, tw, dqw, cw, gw, rhs)
             _solve_spd(lanes, bw, rhs, fw, aw, lo, y)
             for l in range(count):
@@ -533,31 +530,35 @@ def evaluate_batch(what, q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mas
 
 
 @nb.njit(**_JIT)
+def _forward_dynamics_chunk(ws, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity):
+    """One chunk whose q, q̇, τ and free mask are loaded in ws: B, C, G into its bw, cw, gw and q̈ into aw."""
+    (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, cs, qw, dqw, tw, fw, bw, cw, gw, dgw, aw) = ws
+    _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq, cs)
+    _jacobians(lanes, e, o, cm, iw, jv, pw)
+    _mass_matrix(lanes, mass, e, jv, pw, bw)
+    _mass_matrix_derivative(lanes, mass, e, jv, pw, db, dv, wk)
+    _coriolis(lanes, db, lo, dqw, cw)
+    _gravity(lanes, mass, gravity, jv, gw)
+    _rhs(lanes, tw, dqw, cw, gw, rhs)
+    _solve_spd(lanes, bw, rhs, fw, aw, lo, y)
+
+
+@nb.njit(**_JIT)
 def forward_dynamics_many(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, ddq, ws):
     """q̈ = B⁻¹ (τ − C q̇ − G) (eq. 44 solved for q̈) of a population: q, dq, tau, free, ddq (N, n), in chunks of
     L = len(ws[0]) lanes. Joints with free = False are held (q̈ = 0: a joint resting on a hard stop), the others
     follow B_ff q̈_f = (τ − C q̇ − G)_f. ws = make_lane_workspace(n), made once and reused (numba callers: every
     arm of a batch per RK4 stage)."""
     num, n = q.shape
-    (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, cs, qw, dqw, tw, fw, bw, cw, gw, dgw, aw) = ws
-    L = len(lanes)
+    qw, dqw, tw, fw, aw = ws[17], ws[18], ws[19], ws[20], ws[25]
+    L = len(ws[0])
     for s0 in range(0, num, L):
         count = min(L, num - s0)
         _load(q, s0, count, qw)
         _load(dq, s0, count, dqw)
         _load(tau, s0, count, tw)
-        for l in range(L):
-            s = s0 + (l if l < count else count - 1)
-            for i in range(n):
-                fw[i, l] = free[s, i]
-        _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq, cs)
-        _jacobians(lanes, e, o, cm, iw, jv, pw)
-        _mass_matrix(lanes, mass, e, jv, pw, bw)
-        _mass_matrix_derivative(lanes, mass, e, jv, pw, db, dv, wk)
-        _coriolis(lanes, db, lo, dqw, cw)
-        _gravity(lanes, mass, gravity, jv, gw)
-        _rhs(lanes, tw, dqw, cw, gw, rhs)
-        _solve_spd(lanes, bw, rhs, fw, aw, lo, y)
+        _load(free, s0, count, fw)
+        _forward_dynamics_chunk(ws, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity)
         for l in range(count):
             for i in range(n):
                 ddq[s0 + l, i] = aw[i, l]
@@ -568,20 +569,13 @@ def forward_dynamics(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mass, c
     """`forward_dynamics_many` at one configuration (q, dq, tau, free, ddq: (n,)), a chunk of one lane.
     ws = make_workspace(n) (L = 1); b (n,n), c (n,n), g (n,) receive B, C, G."""
     n = q.shape[0]
-    (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, cs, qw, dqw, tw, fw, bw, cw, gw, dgw, aw) = ws
+    qw, dqw, tw, fw, bw, cw, gw, aw = ws[17], ws[18], ws[19], ws[20], ws[21], ws[22], ws[23], ws[25]
     for i in range(n):
         qw[i, 0] = q[i]
         dqw[i, 0] = dq[i]
         tw[i, 0] = tau[i]
         fw[i, 0] = free[i]
-    _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq, cs)
-    _jacobians(lanes, e, o, cm, iw, jv, pw)
-    _mass_matrix(lanes, mass, e, jv, pw, bw)
-    _mass_matrix_derivative(lanes, mass, e, jv, pw, db, dv, wk)
-    _coriolis(lanes, db, lo, dqw, cw)
-    _gravity(lanes, mass, gravity, jv, gw)
-    _rhs(lanes, tw, dqw, cw, gw, rhs)
-    _solve_spd(lanes, bw, rhs, fw, aw, lo, y)
+    _forward_dynamics_chunk(ws, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity)
     for i in range(n):
         ddq[i] = aw[i, 0]
         g[i] = gw[i, 0]
