@@ -17,7 +17,7 @@ kinematics:
   # theta0 = atan2(0.128, 0.024); the DH origin sits 0.012 m along +x from the URDF world origin.
   base_offset: [0.012, 0.0, 0.0]       # m
   d1: 0.0765                           # m
-  a: [0.0, 0.1302305647, 0.124, 0.126] # m, a1..a4
+  a: [0.0, 0.13023056476879766, 0.124, 0.126]   # m, a1..a4
   alpha1: 1.5707963267948966           # rad; alpha2..4 = 0
   theta_offset: [0.0, 1.3854483767992019, -1.3854483767992019, 0.0]   # rad = theta_init (seed 000 Table I)
   theta_sign: [1.0, -1.0, -1.0, -1.0]  # DH axes 2-4 point along -y
