@@ -101,6 +101,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=60.0, help="measured seconds (default 60)")
     parser.add_argument("--rate", type=float, default=1000.0, help="driver rate, Hz (default 1000)")
+    parser.add_argument("--driver-priority", type=int, default=0,
+                        help="the driver's realtime_priority (SCHED_FIFO, 0 = normal scheduling; default 0)")
     parser.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.echo:
@@ -153,7 +155,8 @@ def main():
 
     try:
         launch("driver", [str(BIN / "omx_driver"), "--ros-args", "-p", f"rate:={args.rate}",
-                          "-p", "mode:=realtime", "-p", "motor_model:=ideal"])
+                          "-p", "mode:=realtime", "-p", "motor_model:=ideal",
+                          "-p", f"realtime_priority:={args.driver_priority}"])
         launch("controller", [str(BIN / "omx_controller"), "--ros-args", "--params-file",
                               str(REPO / "config" / "controller.yaml")])
         launch("echo", [sys.executable, str(Path(__file__).resolve()), "--echo"])
