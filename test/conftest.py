@@ -65,6 +65,24 @@ def ros_domain() -> int:
     return _isolate_ros_graph()
 
 
+def set_parameters_request(**values):
+    """rcl_interfaces/SetParameters request: str → string, list/tuple → double array, else → double."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    request = SetParameters.Request()
+    for name, value in values.items():
+        if isinstance(value, str):
+            typed = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+        elif isinstance(value, (list, tuple)):
+            typed = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                   double_array_value=[float(v) for v in value])
+        else:
+            typed = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
+        request.parameters.append(Parameter(name=name, value=typed))
+    return request
+
+
 # --------------------------------------------------------------------------- processes
 def _parent_death_signal() -> Optional[Callable[[], None]]:
     """A preexec_fn asking Linux to SIGTERM the child when this (pytest) process dies.

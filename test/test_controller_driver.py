@@ -12,10 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, Probe, Proc
+from conftest import REPO, Probe, Proc, set_parameters_request
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from scipy.optimize import fsolve
 from sensor_msgs.msg import JointState
@@ -163,15 +161,7 @@ class Loop:
 
     def set(self, **values):
         assert self.set_client.wait_for_service(timeout_sec=10.0)
-        request = SetParameters.Request()
-        for name, value in values.items():
-            p = ParameterMsg(name=name)
-            if isinstance(value, str):
-                p.value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
-            else:
-                p.value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
-            request.parameters.append(p)
-        future = self.set_client.call_async(request)
+        future = self.set_client.call_async(set_parameters_request(**values))
         assert self.probe.wait_until(future.done, 10.0)
         results = future.result().results
         assert all(r.successful for r in results), [r.reason for r in results]

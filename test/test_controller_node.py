@@ -12,10 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, Probe, Proc
+from conftest import REPO, Probe, Proc, set_parameters_request
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -96,18 +94,7 @@ class ControllerProbe(Probe):
     def set_parameters(self, **values):
         """Set parameters on the controller; returns the list of SetParametersResult."""
         assert self.set_client.wait_for_service(timeout_sec=10.0)
-        request = SetParameters.Request()
-        for name, value in values.items():
-            p = ParameterMsg(name=name)
-            if isinstance(value, str):
-                p.value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
-            elif isinstance(value, (list, tuple)):
-                p.value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-                                         double_array_value=[float(v) for v in value])
-            else:
-                p.value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
-            request.parameters.append(p)
-        future = self.set_client.call_async(request)
+        future = self.set_client.call_async(set_parameters_request(**values))
         assert self.wait_until(future.done, 10.0)
         return future.result().results
 
