@@ -74,16 +74,15 @@ def _workspace(n, lanes):
             np.empty((3, 3, L)),          # 13 link rotation
             np.empty((3, 3, L)),          # 14 joint frame rotation
             np.empty((3, 3, L)),          # 15 joint rotation (general axis)
-            np.empty((2, L)),             # 16 spare (was cos, sin)
-            np.empty((n, L)),             # 17 q chunk
-            np.empty((n, L)),             # 18 dq chunk
-            np.empty((n, L)),             # 19 tau chunk
-            np.empty((n, L), dtype=np.bool_),   # 20 free chunk
-            np.empty((n, n, L)),          # 21 B chunk
-            np.empty((n, n, L)),          # 22 C chunk
-            np.empty((n, L)),             # 23 G chunk
-            np.empty((n, n, L)),          # 24 dG/dq chunk
-            np.empty((n, L)))             # 25 ddq chunk
+            np.empty((n, L)),             # 16 q chunk
+            np.empty((n, L)),             # 17 dq chunk
+            np.empty((n, L)),             # 18 tau chunk
+            np.empty((n, L), dtype=np.bool_),   # 19 free chunk
+            np.empty((n, n, L)),          # 20 B chunk
+            np.empty((n, n, L)),          # 21 C chunk
+            np.empty((n, L)),             # 22 G chunk
+            np.empty((n, n, L)),          # 23 dG/dq chunk
+            np.empty((n, L)))             # 24 ddq chunk
 
 
 ONE_LANE = (0.0,)   # lane marker of one configuration: L = 1 known at compile time (compact scalar code)
@@ -174,9 +173,9 @@ def _axis_rotation(lanes, u, q, rq):
 
 
 @nb.njit(**_LANE)
-def _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, q, e, o, c, iw, r, rj, rq, cs):
+def _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, q, e, o, c, iw, r, rj, rq):
     """World-frame kinematics of every link of the chunk q (n, L) (seed 000 eqs. 27-32 for any axes): fills e, o,
-    c, iw and leaves the last link's rotation in r (3, 3, L); rj, rq, cs are scratch. The last link's origin is
+    c, iw and leaves the last link's rotation in r (3, 3, L); rj, rq are scratch. The last link's origin is
     o[n-1]."""
     L = len(lanes)
     n = q.shape[0]
@@ -416,6 +415,15 @@ def _load(src, s0, count, dst):
             dst[i, l] = src[s, i]
 
 
+@nb.njit(**_JIT)
+def _store(src, s0, count, dst):
+    """dst[s0 + l, i] = src[i, l] for the chunk's first `count` lanes (the inverse of `_load`, padding dropped).
+    Matrices go through 2-D views: src (n·n, L), dst (N, n·n)."""
+    for l in range(count):
+        for i in range(src.shape[0]):
+            dst[s0 + l, i] = src[i, l]
+
+
 @nb.njit(**_LANE)
 def _solve_spd(lanes, a, rhs, free, out, lo, y):
     """Solve a x = rhs per lane on the free joints: a (n, n, L) SPD, rhs (n, L), free (n, L) bool, x into out
@@ -480,60 +488,45 @@ def evaluate_batch(what, q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mas
     WANT_FD). Chunks of L = len(lanes) configurations: `lanes` = ONE_LANE (the compact L = 1 code, for one
     configuration: a controller's per-tick call) or `lane_marker(N)` (an array; L chosen at run time)."""
     num, n = q.shape
-    (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, cs, qw, dqw, tw, fw, bw, cw, gw, dgw,
+    (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, qw, dqw, tw, fw, bw, cw, gw, dgw,
      aw) = _workspace(n, lanes)
     L = len(lanes)
     fd = what & WANT_FD
     for s0 in range(0, num, L):
         count = min(L, num - s0)
         _load(q, s0, count, qw)
-        _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq, cs)
+        _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq)
         _jacobians(lanes, e, o, cm, iw, jv, pw)
         if what & WANT_B or fd:
             _mass_matrix(lanes, mass, e, jv, pw, bw)
             if what & WANT_B:
-                for l in range(count):
-                    for i in range(n):
-                        for j in range(n):
-                            b[s0 + l, i, j] = bw[i, j, l]
+                _store(bw.reshape(n * n, L), s0, count, b.reshape(num, n * n))
         if what & WANT_C or fd:
             _load(dq, s0, count, dqw)
             _mass_matrix_derivative(lanes, mass, e, jv, pw, db, dv, wk)
             _coriolis(lanes, db, lo, dqw, cw)
             if what & WANT_C:
-                for l in range(count):
-                    for i in range(n):
-                        for j in range(n):
-                            c[s0 + l, i, j] = cw[i, j, l]
+                _store(cw.reshape(n * n, L), s0, count, c.reshape(num, n * n))
         if what & WANT_G or fd:
             _gravity(lanes, mass, gravity, jv, gw)
             if what & WANT_G:
-                for l in range(count):
-                    for i in range(n):
-                        g[s0 + l, i] = gw[i, l]
+                _store(gw, s0, count, g)
         if what & WANT_DG:
             _gravity_jacobian(lanes, mass, gravity, e, jv, dv, dgw)
-            for l in range(count):
-                for i in range(n):
-                    for j in range(n):
-                        dg[s0 + l, i, j] = dgw[i, j, l]
+            _store(dgw.reshape(n * n, L), s0, count, dg.reshape(num, n * n))
         if fd:
             _load(tau, s0, count, tw)
             _load(free, s0, count, fw)
             _rhs(lanes, tw, dqw, cw, gw, rhs)
             _solve_spd(lanes, bw, rhs, fw, aw, lo, y)
-            for l in range(count):
-                for i in range(n):
-                    ddq[s0 + l, i] = aw[i, l]
-
-
+            _store(aw, s0, count, ddq)
 
 
 @nb.njit(**_JIT)
 def _forward_dynamics_chunk(ws, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity):
     """One chunk whose q, q̇, τ and free mask are loaded in ws: B, C, G into its bw, cw, gw and q̈ into aw."""
-    (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, cs, qw, dqw, tw, fw, bw, cw, gw, dgw, aw) = ws
-    _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq, cs)
+    (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, qw, dqw, tw, fw, bw, cw, gw, dgw, aw) = ws
+    _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq)
     _jacobians(lanes, e, o, cm, iw, jv, pw)
     _mass_matrix(lanes, mass, e, jv, pw, bw)
     _mass_matrix_derivative(lanes, mass, e, jv, pw, db, dv, wk)
@@ -550,7 +543,7 @@ def forward_dynamics_many(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, ma
     follow B_ff q̈_f = (τ − C q̇ − G)_f. ws = make_lane_workspace(n), made once and reused (numba callers: every
     arm of a batch per RK4 stage)."""
     num, n = q.shape
-    qw, dqw, tw, fw, aw = ws[17], ws[18], ws[19], ws[20], ws[25]
+    qw, dqw, tw, fw, aw = ws[16], ws[17], ws[18], ws[19], ws[24]
     L = len(ws[0])
     for s0 in range(0, num, L):
         count = min(L, num - s0)
@@ -559,9 +552,7 @@ def forward_dynamics_many(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, ma
         _load(tau, s0, count, tw)
         _load(free, s0, count, fw)
         _forward_dynamics_chunk(ws, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity)
-        for l in range(count):
-            for i in range(n):
-                ddq[s0 + l, i] = aw[i, l]
+        _store(aw, s0, count, ddq)
 
 
 @nb.njit(**_JIT)
@@ -569,7 +560,7 @@ def forward_dynamics(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mass, c
     """`forward_dynamics_many` at one configuration (q, dq, tau, free, ddq: (n,)), a chunk of one lane.
     ws = make_workspace(n) (L = 1); b (n,n), c (n,n), g (n,) receive B, C, G."""
     n = q.shape[0]
-    qw, dqw, tw, fw, bw, cw, gw, aw = ws[17], ws[18], ws[19], ws[20], ws[21], ws[22], ws[23], ws[25]
+    qw, dqw, tw, fw, bw, cw, gw, aw = ws[16], ws[17], ws[18], ws[19], ws[20], ws[21], ws[22], ws[24]
     for i in range(n):
         qw[i, 0] = q[i]
         dqw[i, 0] = dq[i]
@@ -588,13 +579,13 @@ def forward_dynamics(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mass, c
 def end_effector_batch(q, kind, joint_xyz, joint_rot, axis, com, inertia, ee_xyz, ee_rot, pos, rot_out):
     """End-effector position (N,3) and orientation (N,3,3) in the world frame, by the chain."""
     num, n = q.shape
-    (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, cs, qw, dqw, tw, fw, bw, cw, gw, dgw,
+    (lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, qw, dqw, tw, fw, bw, cw, gw, dgw,
      aw) = _workspace(n, np.empty(lane_count(num)))
     L = len(lanes)
     for s0 in range(0, num, L):
         count = min(L, num - s0)
         _load(q, s0, count, qw)
-        _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq, cs)
+        _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq)
         for l in range(count):
             s = s0 + l
             for a in range(3):
@@ -608,11 +599,11 @@ def end_effector_batch(q, kind, joint_xyz, joint_rot, axis, com, inertia, ee_xyz
 def chain_frames(q, kind, joint_xyz, joint_rot, axis, com, inertia, e, o):
     """World joint axes e (n,3) and origins o (n,3) at one configuration."""
     n = q.shape[0]
-    (lanes, ew, ow, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, cs, qw, dqw, tw, fw, bw, cw, gw, dgw,
+    (lanes, ew, ow, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, qw, dqw, tw, fw, bw, cw, gw, dgw,
      aw) = _workspace(n, np.empty(1))
     for i in range(n):
         qw[i, 0] = q[i]
-    _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, ew, ow, cm, iw, r, rj, rq, cs)
+    _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, ew, ow, cm, iw, r, rj, rq)
     for i in range(n):
         for a in range(3):
             e[i, a] = ew[i, a, 0]
