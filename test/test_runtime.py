@@ -177,13 +177,19 @@ def test_probe_round_trip_echoes_position_times_gain_with_same_stamp(launch, pro
     assert proc.stderr.strip() == ""
 
 
-def test_sigint_during_a_slow_callback_stops_cleanly_after_it(launch, probe):
-    proc = start_sample(launch, "ping_delay:=1.0")
+def start_sample_in_slow_callback(launch, probe, delay_s):
+    """A sample node whose ping callback sleeps `delay_s` s, started and caught inside that callback."""
+    proc = start_sample(launch, f"ping_delay:={delay_s}")
     ping = probe.publisher("ping", JointState)
     assert probe.wait_for_subscribers(ping, 1, timeout=20)
     msg = runtime.joint_state(["a", "b"], 1, position=[0.0, 0.0])
     assert probe.retry_until(lambda: ping.publish(msg), lambda: "ping received" in proc.stdout,
                              timeout=10, period=0.5)
+    return proc
+
+
+def test_sigint_during_a_slow_callback_stops_cleanly_after_it(launch, probe):
+    proc = start_sample_in_slow_callback(launch, probe, 1.0)
     t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
     assert proc.wait(10) == 0
@@ -192,12 +198,7 @@ def test_sigint_during_a_slow_callback_stops_cleanly_after_it(launch, probe):
 
 
 def test_third_sigint_ends_a_stuck_callback_with_130_and_no_traceback(launch, probe):
-    proc = start_sample(launch, "ping_delay:=3600")
-    ping = probe.publisher("ping", JointState)
-    assert probe.wait_for_subscribers(ping, 1, timeout=20)
-    msg = runtime.joint_state(["a", "b"], 1, position=[0.0, 0.0])
-    assert probe.retry_until(lambda: ping.publish(msg), lambda: "ping received" in proc.stdout,
-                             timeout=10, period=0.5)
+    proc = start_sample_in_slow_callback(launch, probe, 3600)
     for _ in range(3):
         proc.send_signal(signal.SIGINT)
         time.sleep(0.05)
