@@ -10,7 +10,8 @@ Called at 1–4 kHz, so the common cases stay cheap:
 - fast path: ``names`` equal to ``expected`` in order → one list comparison, no dict;
 - reordered names: the permutation is cached for the last ordering seen (publishers keep their
   order), so a steady stream of reordered messages also avoids per-call dict building.
-Typical cost here: ~2-3 µs per call for 4 joints, fast path or cached permutation, with a limit.
+Typical cost here: ~1 µs per call for 4 joints with a scalar limit (~2-3 µs with a per-joint one),
+fast path or cached permutation.
 
 Hot loops should build one `JointOrder` at start-up and call its methods; `order_joint_values`
 is the one-shot convenience form (it builds / caches a `JointOrder` per ``expected``).
@@ -107,13 +108,21 @@ class JointOrder:
             raise JointInputError(EMPTY, field)
         if n_names != len(values):
             raise JointInputError(LENGTH, field, f"{n_names} names, {len(values)} values")
-        raw = np.array(values, dtype=float)
         perm = self._permutation(names, field)
+        if isinstance(limit, float):
+            # a scalar bound is checked on the message's own floats (~0.3 µs for 4, a numpy check ~1.5 µs);
+            # one comparison covers both checks: NaN fails <=, and inf exceeds any finite bound
+            ok = all(-limit <= v <= limit for v in values)
+            raw = np.array(values, dtype=float)
+            out = raw if perm is None else raw[perm]
+            if not ok:
+                self._reject_values(out, limit, field)
+            return out
+        raw = np.array(values, dtype=float)
         out = raw if perm is None else raw[perm]
         if limit is None:
             if not np.isfinite(out).all():
                 self._reject_values(out, None, field)
-        # one comparison covers both checks: NaN fails <=, and inf exceeds any finite bound
         elif not (np.abs(out) <= limit).all():
             self._reject_values(out, limit, field)
         return out

@@ -93,7 +93,7 @@ def saturate(u, torque_limit):
 
     Seed 000 §IV.B: |u| ≤ 4 N·m (the XM430-W350 datasheet); DESIGN §5 default `torque_limit` 4.0.
     """
-    return np.clip(u, -torque_limit, torque_limit)
+    return np.minimum(np.maximum(u, -torque_limit), torque_limit)   # = np.clip (NaN kept), half its cost
 
 
 def get_law(name):

@@ -75,10 +75,18 @@ class StepReference:
     t0: float = 0.0
 
     def __post_init__(self):
-        object.__setattr__(self, "q", np.asarray(self.q, dtype=float))
+        q = np.array(self.q, dtype=float)
+        q.flags.writeable = False
+        zeros = np.zeros_like(q)
+        zeros.flags.writeable = False
+        object.__setattr__(self, "q", q)
+        object.__setattr__(self, "_rest", (q, zeros, zeros))
 
     def sample(self, t):
-        """(θd, θ̇d, θ̈d) at time(s) t: shapes (..., n) for t of shape (...)."""
+        """(θd, θ̇d, θ̈d) at time(s) t: shapes (..., n) for t of shape (...). A scalar t returns the same
+        read-only arrays every call (a controller tick allocates nothing here)."""
+        if type(t) is float:
+            return self._rest
         shape = np.shape(t) + self.q.shape
         qd = np.broadcast_to(self.q, shape)
         zeros = np.zeros(shape)

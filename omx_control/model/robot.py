@@ -50,7 +50,9 @@ def _as_batch(x, n, what):
     arr = np.asarray(x, dtype=np.float64)
     if arr.shape[-1:] != (n,) or arr.ndim not in (1, 2):
         raise ValueError(f"{what} must have shape ({n},) or (N, {n}), got {arr.shape}")
-    return np.ascontiguousarray(arr.reshape(-1, n)), arr.ndim == 1
+    if arr.ndim == 1:
+        return np.ascontiguousarray(arr)[None], True
+    return np.ascontiguousarray(arr), False
 
 
 @dataclass(frozen=True)
@@ -101,7 +103,8 @@ class RobotModel:
 
     # ----- dynamics, seed 000 eq. (44) ----------------------------------------------------------------------------
     def _evaluate(self, what, q, dq=None):
-        """Run the batch kernel for the WANT_* flags `what`: dict of chain-coordinate arrays, and `single`."""
+        """Run the batch kernel for the WANT_* flags `what`: dict of chain-coordinate arrays, and `single`.
+        Arrays not asked for are the shared size-0 ones (one config: ~3 µs here, 2 of them the kernel call)."""
         qb, single = _as_batch(q, self.n, "q")
         num, n = len(qb), self.n
         if dq is None:
@@ -110,11 +113,14 @@ class RobotModel:
             dqb, _ = _as_batch(dq, n, "dq")
             if len(dqb) != num:
                 raise ValueError(f"q and dq batch sizes differ: {num} vs {len(dqb)}")
-        out = {key: np.empty(shape if what & flag else (0,) + shape[1:])
-               for key, flag, shape in (("b", _dyn.WANT_B, (num, n, n)), ("c", _dyn.WANT_C, (num, n, n)),
-                                        ("g", _dyn.WANT_G, (num, n)), ("dg", _dyn.WANT_DG, (num, n, n)))}
-        _dyn.evaluate_batch(what, self.to_chain(qb), self.to_chain(dqb), _NO_TAU[n], _NO_FREE[n], *self._args(),
-                            self.gravity_vector, out["b"], out["c"], out["g"], out["dg"], _NO_TAU[n], _lanes(num))
+        out = {"b": np.empty((num, n, n)) if what & _dyn.WANT_B else _NO_MATRIX[n],
+               "c": np.empty((num, n, n)) if what & _dyn.WANT_C else _NO_MATRIX[n],
+               "g": np.empty((num, n)) if what & _dyn.WANT_G else _NO_TAU[n],
+               "dg": np.empty((num, n, n)) if what & _dyn.WANT_DG else _NO_MATRIX[n]}
+        if self.chain_map is not None:
+            qb, dqb = self.to_chain(qb), self.to_chain(dqb)
+        _dyn.evaluate_batch(what, qb, dqb, _NO_TAU[n], _NO_FREE[n], *self._args(), self.gravity_vector,
+                            out["b"], out["c"], out["g"], out["dg"], _NO_TAU[n], _lanes(num))
         return out, single
 
     def dynamics_terms(self, q, dq):
