@@ -20,3 +20,5 @@ omx_driver:
     overload_time: 1.0                # s at the Current Limit before Hardware Error bit 5
     servo_config: xm430_w350          # config/servos/<name>.yaml, or a path
     diagnostics_rate: 2.0             # Hz
+    realtime_priority: 0              # realtime: SCHED_FIFO priority of the period thread, 0 = normal
+    spin_wait: 0.0002                 # s, realtime: busy-wait before each sample time (tick within ~5 µs)

@@ -8,7 +8,10 @@
 - `lockstep`: one period is integrated per answered state (or per `command_timeout` once a first valid command
   arrived); sample times are t0 + k T exactly;
 - `realtime`: `PeriodScheduler` turns wall-clock ticks into the number of periods due, counting missed periods
-  and jitter;
+  and jitter. A command stamped with the newest published sample *answers* it: the period that follows is
+  integrated at once (`integrate_ahead`), so the tick at the next sample time only publishes (`tick`) and the
+  plant's cost stays off the state -> command -> state path; `AnswerLatency` keeps how long after its sample
+  time each published state was answered. Any other valid command is held from the next period on;
 - counters and per-servo registers for the diagnostics.
 Times are int nanoseconds (ROS stamps), SI units everywhere else.
 """
@@ -30,6 +33,7 @@ MODES = ("realtime", "lockstep")
 ABSURD_FACTOR = 100.0
 STALE = "stale stamp"
 REFUSED = "refused by bus watchdog"
+UNREADABLE = "unreadable bytes"
 XM430_CURRENT_LIMIT_A = 1193 * 2.69e-3
 
 
@@ -64,15 +68,52 @@ def auto_substeps(rate_hz: float) -> int:
     return max(1, int(np.ceil(1.0 / (rate_hz * AUTO_STEP_S) - 1e-9)))
 
 
+class DelayHistogram:
+    """Delays (int ns) counted in `bin_ns` bins up to `max_ns` (later ones in the last bin), with their exact
+    count, mean and max: O(1) to add (a 1-4 kHz tick), percentiles from the cumulative counts in ~0.1 ms
+    (a ring of 120,000 samples took ~2 ms per np.percentile, with the tick waiting). Default: 2 µs bins up
+    to 50 ms. Percentiles are bin upper edges (the 2 µs resolution), clipped to the max seen; one in the last
+    (overflow) bin is the max seen."""
+
+    def __init__(self, bin_ns: int = 2_000, max_ns: int = 50_000_000):
+        self.bin_ns = int(bin_ns)
+        self.counts = np.zeros(int(max_ns) // self.bin_ns + 1, dtype=np.int64)
+        self._last = len(self.counts) - 1
+        self.count = 0
+        self.total_ns = 0
+        self.max_ns = 0
+
+    def add(self, delay_ns: int) -> None:
+        delay_ns = max(int(delay_ns), 0)
+        self.counts[min(delay_ns // self.bin_ns, self._last)] += 1
+        self.count += 1
+        self.total_ns += delay_ns
+        if delay_ns > self.max_ns:
+            self.max_ns = delay_ns
+
+    def percentiles_s(self, *qs: float) -> list:
+        """The q-th percentiles (0-100) in s (0.0 before the first delay)."""
+        if not self.count:
+            return [0.0 for _ in qs]
+        cumulative = np.cumsum(self.counts)
+        ranks = np.ceil(np.asarray(qs, dtype=float) / 100.0 * self.count).clip(1, self.count)
+        bins = np.searchsorted(cumulative, ranks)
+        return [(self.max_ns if b >= self._last else min((int(b) + 1) * self.bin_ns, self.max_ns)) * 1e-9
+                for b in bins]
+
+    def mean_s(self) -> float:
+        return self.total_ns / self.count * 1e-9 if self.count else 0.0
+
+
 class PeriodScheduler:
     """Realtime bookkeeping: which periods are due at a wall-clock tick, missed periods and jitter.
 
     Period k is scheduled at start_ns + k·period_ns (k = 1, 2, ...). `due(now_ns)` returns how many periods
     to integrate now (0 for an early wake-up); more than one means the tick(s) in between were missed.
-    Jitter = lateness of the tick behind the schedule of the latest due period, kept for the last `keep` ticks.
+    Jitter = lateness of the tick behind the schedule of the latest due period, over every tick since start.
     """
 
-    def __init__(self, period_ns: int, start_ns: int, keep: int = 120_000, max_catch_up: int = 50):
+    def __init__(self, period_ns: int, start_ns: int, max_catch_up: int = 50):
         self.period_ns = int(period_ns)
         self.start_ns = int(start_ns)
         self.done = 0
@@ -80,8 +121,14 @@ class PeriodScheduler:
         self.missed = 0
         self.dropped = 0
         self.max_catch_up = int(max_catch_up)
-        self._jitter = np.zeros(int(keep))
-        self._count = 0
+        self.jitter = DelayHistogram()
+        self._base = 0                       # periods done at the last reset_statistics
+
+    def reset_statistics(self) -> None:
+        """Counters and jitter from now on (the schedule itself is kept)."""
+        self.ticks = self.missed = self.dropped = 0
+        self.jitter = DelayHistogram()
+        self._base = self.done
 
     def due(self, now_ns: int) -> int:
         target = (int(now_ns) - self.start_ns) // self.period_ns
@@ -90,8 +137,7 @@ class PeriodScheduler:
             return 0
         self.ticks += 1
         self.missed += due - 1
-        self._jitter[self._count % self._jitter.size] = (now_ns - self.start_ns - target * self.period_ns) * 1e-9
-        self._count += 1
+        self.jitter.add(now_ns - self.start_ns - target * self.period_ns)
         if due > self.max_catch_up:          # a long stall: do not spiral, let the simulation fall behind
             self.dropped += due - self.max_catch_up
             self.done = target - self.max_catch_up
@@ -100,23 +146,63 @@ class PeriodScheduler:
         return due
 
     def stats(self) -> dict:
-        """missed periods, their fraction, jitter mean / p99 / max (s) over the kept ticks."""
-        jitter = self._jitter[:min(self._count, self._jitter.size)]
-        scheduled = self.done + self.dropped
+        """missed periods, their fraction, jitter mean / p99 / max (s) since start (or the last reset)."""
+        scheduled = self.done - self._base + self.dropped
+        (p99,) = self.jitter.percentiles_s(99)
         return {"ticks": self.ticks, "missed_periods": self.missed, "dropped_periods": self.dropped,
                 "missed_fraction": self.missed / scheduled if scheduled else 0.0,
-                "jitter_mean_s": float(jitter.mean()) if jitter.size else 0.0,
-                "jitter_p99_s": float(np.percentile(jitter, 99)) if jitter.size else 0.0,
-                "jitter_max_s": float(jitter.max()) if jitter.size else 0.0}
+                "jitter_mean_s": self.jitter.mean_s(), "jitter_p99_s": p99, "jitter_max_s": self.jitter.max_ns * 1e-9}
+
+
+class AnswerLatency:
+    """Realtime: how long after its sample time each published state was answered (issue 4's figure).
+
+    `answered(k, latency_ns)` for a valid command stamped with sample k; only the first answer of a sample
+    counts (the last `window` samples are remembered for that). `stats(published)`: latency p50 / p99 /
+    p99.9 / max (s) since start (or the last reset), answers later than one period (the sample after it was already due), and
+    the fraction of published samples (all but the newest, which may still be in flight) without an answer.
+    """
+
+    def __init__(self, period_ns: int, window: int = 4096):
+        self.period_ns = int(period_ns)
+        self.latency = DelayHistogram()
+        self._sample = np.full(int(window), -1, dtype=np.int64)   # which sample each slot last counted
+        self.answers = 0
+        self.late = 0
+
+    def reset_statistics(self) -> None:
+        """Count from now on."""
+        self.latency = DelayHistogram()
+        self.answers = self.late = 0
+
+    def answered(self, k: int, latency_ns: int) -> None:
+        slot = k % self._sample.size
+        if self._sample[slot] == k:
+            return                                   # a second answer to the same sample
+        self._sample[slot] = k
+        self.latency.add(latency_ns)
+        self.answers += 1
+        self.late += latency_ns > self.period_ns
+
+    def stats(self, published: int) -> dict:
+        """`published` = samples published since start or the last reset (missed periods publish none)."""
+        pending = max(published - 1, 0)
+        p50, p99, p999 = self.latency.percentiles_s(50, 99, 99.9)
+        return {"answered_samples": self.answers, "late_answers": self.late,
+                "unanswered_fraction": max(0.0, 1.0 - self.answers / pending) if pending else 0.0,
+                "answer_latency_p50_s": p50, "answer_latency_p99_s": p99, "answer_latency_p999_s": p999,
+                "answer_latency_max_s": self.latency.max_ns * 1e-9}
 
 
 @dataclass
 class CommandOutcome:
-    """Result of one command message: `answers` = it answers the pending lockstep state (integrate now);
-    `reason`/`detail` name why it was rejected (None when accepted)."""
+    """Result of one command message: `answers` = it answers the pending lockstep state or, in realtime, the
+    newest published sample (integrate the next period now); `sample` = the index of the published sample
+    its stamp names (realtime, else None); `reason`/`detail` name why it was rejected (None when accepted)."""
     answers: bool = False
     reason: str | None = None
     detail: str = ""
+    sample: int | None = None
 
 
 class DriverCore:
@@ -166,6 +252,8 @@ class DriverCore:
         self._current_bound = ABSURD_FACTOR * servos.current_limit_a
         self._effort_bound = self._current_bound * self.k_t
         self.have_command = False
+        self.published_step = 0                  # realtime: step index of the newest published sample
+        self.ahead = False                       # realtime: the period after it is already integrated
         self.accepted = 0
         self.timeouts = 0
         self.rejections: Counter = Counter()
@@ -180,10 +268,32 @@ class DriverCore:
         """Sample time of the current state: start + k·T (ns)."""
         return self.start_ns + self.plant.steps * self.period_ns
 
+    @property
+    def published_stamp_ns(self) -> int:
+        """Stamp of the newest published sample (realtime; it lags stamp_ns by one period when integrated
+        ahead); lockstep: stamp_ns."""
+        return self.stamp_ns if self.lockstep else self.start_ns + self.published_step * self.period_ns
+
     def advance(self, periods: int = 1) -> None:
         """Integrate `periods` control periods with the goal currents in force (zero-order hold)."""
         for _ in range(periods):
             self.plant.step()
+
+    def integrate_ahead(self) -> None:
+        """Realtime: the newest published sample was answered; integrate the period after it now (the command
+        in force over it is known), so the tick at the next sample time has only to publish."""
+        self.advance()
+        self.ahead = True
+
+    def tick(self, due: int) -> bool:
+        """Realtime: `due` (>= 1) periods have elapsed since the newest published sample. Integrates those not
+        integrated ahead (zero-order hold: the command in force), marks the state published. True when nothing
+        was integrated now (the state is the one `integrate_ahead` produced)."""
+        ready = self.ahead and due == 1
+        self.advance(due - int(self.ahead))
+        self.ahead = False
+        self.published_step = self.plant.steps
+        return ready
 
     def on_timeout(self) -> bool:
         """Lockstep: no answer within command_timeout. Once a valid command exists, integrate one period with
@@ -208,7 +318,12 @@ class DriverCore:
         current = value if kind == "current" else value / self.k_t
         accepted = self.plant.write_goal_current(current)
         self.have_command = True
-        outcome = CommandOutcome(answers=self.lockstep)
+        if self.lockstep:
+            outcome = CommandOutcome(answers=True)
+        else:
+            k, rest = divmod(stamp_ns - self.start_ns, self.period_ns)
+            sample = int(k) if rest == 0 and 0 <= k <= self.published_step else None
+            outcome = CommandOutcome(answers=sample == self.published_step and not self.ahead, sample=sample)
         if not accepted.all():
             bad = [self.joints[i] for i in np.flatnonzero(~accepted)]
             self.rejections[REFUSED] += 1
@@ -216,6 +331,10 @@ class DriverCore:
         else:
             self.accepted += 1
         return outcome
+
+    def unreadable(self, kind: str, detail: str) -> CommandOutcome:
+        """A goal_current / goal_effort message whose bytes nothing could read (counted, rejected)."""
+        return self._reject(UNREADABLE, f"goal_{kind}: {detail}")
 
     def _reject(self, reason: str, detail: str) -> CommandOutcome:
         self.rejections[reason] += 1

@@ -3,7 +3,12 @@
 Thin: parameters -> DriverConfig, messages <-> arrays, everything else in omx_sim_driver.driver.DriverCore.
 Topics: subscribes `goal_current` (A) and `goal_effort` (N·m), publishes `joint_states` (rad, rad/s,
 effort N·m = k_t × present current, stamp = sample time), `diagnostics` and, in lockstep, `clock`.
-Services: `~/reboot` (std_srvs/Trigger), `~/torque_enable` (std_srvs/SetBool).
+Realtime: the period thread publishes each sample at its sample time; a command answering the newest sample
+(its stamp) gets the next period integrated at once in the command callback (DriverCore.integrate_ahead), so
+the tick only publishes; diagnostics report how long after its sample time each state was answered
+(`answer_latency_*`, measured at the command callback's entry, monotonic clock).
+Services: `~/reboot` (std_srvs/Trigger), `~/torque_enable` (std_srvs/SetBool), `~/reset_statistics`
+(std_srvs/Trigger: realtime timing and answer-latency figures count from now on).
 """
 from __future__ import annotations
 
@@ -14,17 +19,17 @@ import threading
 import time
 
 from omx_control.nodes import runtime  # noqa: I001  (first: start-up signal cover)
-from omx_control.nodes.runtime import (COMMAND_QOS, SENSOR_QOS, ThrottledWarnings, declare, joint_state,
-                                       stamp_to_ns)
+from omx_control.nodes.runtime import (COMMAND_QOS, SENSOR_QOS, JointStatePublisher, Sample, ThrottledWarnings,
+                                       declare, subscribe_joint_states)
+from omx_control.nodes.wire import FIELDS
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
-from .driver import MODES, XM430_CURRENT_LIMIT_A, DriverConfig, DriverCore, PeriodScheduler
+from .driver import MODES, XM430_CURRENT_LIMIT_A, AnswerLatency, DriverConfig, DriverCore, PeriodScheduler
 from .servo import MOTOR_MODELS
 
 
@@ -39,15 +44,18 @@ class DriverNode(Node):
         self.core = DriverCore(self._declare_parameters(), start_ns=0)
         self.names = self.core.joints
         self.warnings = ThrottledWarnings(self, period=1.0)
-        self.state_pub = self.create_publisher(JointState, "joint_states", SENSOR_QOS)
+        self.state_pub = JointStatePublisher(self, "joint_states", self.names, FIELDS, SENSOR_QOS)   # CDR bytes
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.clock_pub = self.create_publisher(ClockMsg, "clock", SENSOR_QOS) if self.core.lockstep else None
-        self.create_subscription(JointState, "goal_current", self.on_goal_current, COMMAND_QOS)
-        self.create_subscription(JointState, "goal_effort", self.on_goal_effort, COMMAND_QOS)
+        subscribe_joint_states(self, "goal_current", self.on_goal_current, COMMAND_QOS, self.names, ("effort",))
+        subscribe_joint_states(self, "goal_effort", self.on_goal_effort, COMMAND_QOS, self.names, ("effort",))
         self.create_service(Trigger, "~/reboot", self.on_reboot)
         self.create_service(SetBool, "~/torque_enable", self.on_torque_enable)
+        self.create_service(Trigger, "~/reset_statistics", self.on_reset_statistics)
         self.create_timer(1.0 / self.diagnostics_rate, self.publish_diagnostics, clock=steady)
         self.scheduler = None
+        self.latency = AnswerLatency(self.core.period_ns)
+        self._ready = None               # realtime: the next sample's bytes, serialized when integrated ahead
         self.loop = None
         self.lock = threading.Lock()     # the realtime thread vs command / service callbacks
         self._published_ns = time.monotonic_ns()
@@ -73,7 +81,7 @@ class DriverNode(Node):
         self.core.start_ns = self.get_clock().now().nanoseconds   # sample k at ROS (wall) time start + k T
         self.scheduler = PeriodScheduler(self.core.period_ns, time.monotonic_ns())
         self.publish_state()
-        self.loop = RealtimeLoop(self, self.realtime_priority)
+        self.loop = RealtimeLoop(self, self.realtime_priority, min(self.spin_wait, 0.5 / self.core.config.rate_hz))
         self.loop.start()
 
     def _declare_parameters(self) -> DriverConfig:
@@ -125,17 +133,26 @@ class DriverNode(Node):
         self.realtime_priority = declare(self, "realtime_priority", 0, "realtime mode: SCHED_FIFO priority of "
                                          "the period thread (1-99, needs CAP_SYS_NICE), 0 = normal scheduling",
                                          int_range=(0, 99), read_only=True)
+        self.spin_wait = declare(self, "spin_wait", 0.0002, "realtime: busy-wait this long before each sample "
+                                 "time instead of sleeping through it, s (tick lateness ~5 µs instead of ~0.1 ms; "
+                                 "costs spin_wait × rate of a core), at most half a period, 0 = sleep only",
+                                 float_range=(0.0, 0.01), read_only=True)
         return cfg
 
     # ------------------------------------------------------------------------------------------ state
-    def publish_state(self) -> None:
+    def state_message(self):
+        """The current state as joint_states publishes it (CDR bytes, or a JointState without the codec)."""
         stamp_ns, q, dq, effort = self.core.sample()
-        msg = joint_state(self.names, stamp_ns, q, dq, effort)
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        return self.state_pub.serialize(sec, nanosec, q, dq, effort)
+
+    def publish_state(self, msg=None) -> None:
+        msg = self.state_message() if msg is None else msg
         if self.clock_pub is not None:
             clock = ClockMsg()
-            clock.clock = msg.header.stamp
+            clock.clock = runtime.ns_to_stamp(self.core.stamp_ns)
             self.clock_pub.publish(clock)
-        self.state_pub.publish(msg)
+        self.state_pub.publisher.publish(msg)
         self._published_ns = time.monotonic_ns()
 
     def on_tick(self, now_ns: int) -> None:
@@ -143,8 +160,9 @@ class DriverNode(Node):
         due = self.scheduler.due(now_ns)
         if due:
             with self.lock:
-                self.core.advance(due)
-                self.publish_state()
+                ready = self.core.tick(due)
+                self.publish_state(self._ready if ready else None)
+                self._ready = None
 
     def destroy_node(self):
         if self.loop is not None:
@@ -160,18 +178,29 @@ class DriverNode(Node):
             self.publish_state()
 
     # --------------------------------------------------------------------------------------- commands
-    def on_goal_current(self, msg: JointState) -> None:
-        self._command("current", msg)
+    def on_goal_current(self, sample: Sample) -> None:
+        self._command("current", sample)
 
-    def on_goal_effort(self, msg: JointState) -> None:
-        self._command("effort", msg)
+    def on_goal_effort(self, sample: Sample) -> None:
+        self._command("effort", sample)
 
-    def _command(self, kind: str, msg: JointState) -> None:
+    def _command(self, kind: str, sample: Sample) -> None:
+        arrival_ns = time.monotonic_ns()
         with self.lock:
-            outcome = self.core.command(kind, msg.name, msg.effort, stamp_to_ns(msg.header.stamp))
-            if outcome.answers:
-                self.core.advance()
-                self.publish_state()
+            if sample.name is None:
+                outcome = self.core.unreadable(kind, sample.frame_id)
+            else:
+                outcome = self.core.command(kind, sample.name, sample.effort, sample.stamp_ns)
+            if self.core.lockstep:
+                if outcome.answers:
+                    self.core.advance()
+                    self.publish_state()
+            elif outcome.sample is not None and self.scheduler is not None:
+                scheduled_ns = self.scheduler.start_ns + outcome.sample * self.core.period_ns
+                self.latency.answered(outcome.sample, arrival_ns - scheduled_ns)
+                if outcome.answers:
+                    self.core.integrate_ahead()
+                    self._ready = self.state_message()
         if outcome.reason is not None:
             self.warnings.note(f"goal_{kind} rejected: {outcome.reason}", outcome.detail)
 
@@ -186,14 +215,27 @@ class DriverNode(Node):
             response.success, response.message = self.core.torque_enable(request.data)
         return response
 
+    def on_reset_statistics(self, _request, response):
+        """~/reset_statistics: realtime timing and answer-latency figures count from now on (e.g. after a
+        controller's start-up); lockstep: nothing to reset."""
+        with self.lock:
+            if self.scheduler is None:
+                response.success, response.message = False, "no realtime statistics (lockstep, or not started)"
+                return response
+            self.scheduler.reset_statistics()
+            self.latency.reset_statistics()
+        response.success, response.message = True, "realtime statistics reset"
+        return response
+
     # ------------------------------------------------------------------------------------ diagnostics
     def publish_diagnostics(self) -> None:
         array = DiagnosticArray()
         with self.lock:
-            array.header.stamp = runtime.ns_to_stamp(self.core.stamp_ns)
+            array.header.stamp = runtime.ns_to_stamp(self.core.published_stamp_ns)
             servos, info = self.core.servo_status(), self.core.driver_status()
-            if self.scheduler is not None:
-                info.update(self.scheduler.stats())
+        if self.scheduler is not None:       # counters read without the lock: the tick never waits for this
+            info.update(self.scheduler.stats())
+            info.update(self.latency.stats(self.scheduler.ticks + 1))   # one sample per tick + the one out
         if self.loop is not None:
             info["realtime_priority"] = self.loop.priority_status
             if "refused" in self.loop.priority_status and not getattr(self, "_priority_warned", False):
@@ -222,15 +264,17 @@ class DriverNode(Node):
 
 
 class RealtimeLoop(threading.Thread):
-    """Realtime mode's period thread: sleeps to each period's wall-clock deadline (monotonic clock), then
-    `node.on_tick`. With a priority > 0 it asks for SCHED_FIFO (what ros2_control's thread_priority does) for
+    """Realtime mode's period thread: sleeps to `spin_wait` before each period's wall-clock deadline (monotonic
+    clock), busy-waits the rest (a sleep alone wakes ~0.1 ms late here, and that lateness adds to every state's
+    age), then `node.on_tick`. With a priority > 0 it asks for SCHED_FIFO (what ros2_control's thread_priority does) for
     itself and, one level lower, for the executor thread, so the periods keep time on a loaded machine;
     refused -> normal scheduling, reported in diagnostics and warned once."""
 
-    def __init__(self, node: DriverNode, priority: int):
+    def __init__(self, node: DriverNode, priority: int, spin_wait_s: float = 0.0):
         super().__init__(name="omx_driver-realtime", daemon=True)
         self.node = node
         self.priority = int(priority)
+        self.spin_ns = int(spin_wait_s * 1e9)
         self.priority_status = "0 (normal scheduling)"
         self._halt = threading.Event()
         self.main_tid = threading.get_native_id()
@@ -248,12 +292,18 @@ class RealtimeLoop(threading.Thread):
             except (OSError, AttributeError) as exc:
                 self.priority_status = f"{self.priority} refused ({exc}): normal scheduling"
         sched, node, period = self.node.scheduler, self.node, self.node.core.period_ns
+        spin, clock = self.spin_ns, time.monotonic_ns
         try:
             while not self._halt.is_set():
-                delay = sched.start_ns + (sched.done + 1) * period - time.monotonic_ns()
+                deadline = sched.start_ns + (sched.done + 1) * period
+                delay = deadline - spin - clock()
                 if delay > 0:
                     time.sleep(delay * 1e-9)
-                node.on_tick(time.monotonic_ns())
+                while clock() < deadline:
+                    pass                 # busy-wait the last spin_wait (a command arriving now waits for the
+                                         # GIL at most the 0.2 ms switch interval; measured: sleep(0) turns
+                                         # here wake later)
+                node.on_tick(clock())
         except Exception as exc:  # noqa: BLE001 - a bug: re-raised on the executor thread by on_spin
             self.error = exc
 

@@ -179,6 +179,15 @@ def test_bad_joint_states_are_skipped_and_reported(probe, controller, names, pos
     assert probe.exchange(np.zeros(4)) is not None  # still alive and answering
 
 
+def test_unreadable_joint_states_bytes_are_skipped_and_reported(probe, controller):
+    """joint_states is read as bytes (omx_control.nodes.wire): bytes no JointState reader accepts are a bad
+    sample like any other (counted, warned, no crash)."""
+    probe.clear()
+    probe.states.publish(b"\x00\x01\x00\x00" + b"\xff" * 40)         # counts 0xffffffff: no JointState
+    assert wait_for_log(controller, "bad joint_states skipped (unreadable bytes)", timeout=3.0), controller.stderr
+    assert probe.exchange(np.zeros(4)) is not None  # still alive and answering
+
+
 def test_goal_outside_joint_limits_is_refused_and_the_hold_stays(probe, controller):
     probe.goal.publish(joint_state(NAMES, probe.now_ns(), position=[0.0, 0.0, 1.6, 0.0]))
     assert wait_for_log(controller, "goal refused: goal puts joint3 at 1.6000 rad, outside its limits",

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from omx_sim_driver.driver import STALE, DriverConfig, DriverCore, PeriodScheduler
+from omx_sim_driver.driver import STALE, AnswerLatency, DelayHistogram, DriverConfig, DriverCore, PeriodScheduler
 from omx_sim_driver.servo import ConfigError
 
 NAMES = ["joint1", "joint2", "joint3", "joint4"]
@@ -69,8 +69,83 @@ def test_commands_in_another_joint_order_are_reordered():
 def test_realtime_commands_ignore_the_stamp():
     core = DriverCore(DriverConfig(mode="realtime"), start_ns=123)
     out = core.command("current", NAMES, [0.1, 0, 0, 0], 0)
-    assert out.reason is None and not out.answers
+    assert out.reason is None and not out.answers and out.sample is None
     assert core.stamp_ns == 123
+
+
+def realtime_core():
+    return DriverCore(DriverConfig(mode="realtime", initial_positions=(0.0, -1.0, 1.0, 0.0)), start_ns=5_000)
+
+
+def test_realtime_answer_integrates_the_next_period_ahead_with_the_same_result():
+    """A command stamped with the newest published sample integrates the period after it at once; the tick
+    then only publishes. The state equals a tick-time integration of the same command (same ZOH period)."""
+    ahead, late = realtime_core(), realtime_core()
+    u = [0.3, -0.2, 0.1, 0.05]
+    for core in (ahead, late):
+        assert core.tick(1) is False and core.published_step == 1
+    out = ahead.command("current", NAMES, u, ahead.published_stamp_ns)
+    assert out.answers and out.sample == 1
+    ahead.integrate_ahead()
+    assert ahead.step_index == 2 and ahead.published_step == 1 and ahead.published_stamp_ns == 5_000 + 1_000_000
+    assert ahead.tick(1) is True and ahead.step_index == 2 and ahead.published_step == 2   # nothing integrated
+    late.command("current", NAMES, u, 0)                                          # unstamped: held from now on
+    assert late.tick(1) is False
+    assert np.array_equal(ahead.sample()[1], late.sample()[1]) and np.array_equal(ahead.sample()[2], late.sample()[2])
+    assert ahead.sample()[0] == late.sample()[0] == 5_000 + 2_000_000
+
+
+def test_realtime_only_the_first_answer_to_the_newest_sample_integrates_ahead():
+    core = realtime_core()
+    core.tick(1)
+    assert core.command("current", NAMES, [0.1] * 4, core.published_stamp_ns).answers
+    core.integrate_ahead()
+    again = core.command("current", NAMES, [0.2] * 4, core.start_ns + 1_000_000)  # a second answer: held only
+    assert not again.answers and again.sample == 1
+    old = core.command("current", NAMES, [0.2] * 4, core.start_ns)                # an older sample
+    assert not old.answers and old.sample == 0
+    off_grid = core.command("current", NAMES, [0.2] * 4, core.start_ns + 10)      # not a sample time
+    assert off_grid.sample is None
+    assert core.tick(2) is False and core.step_index == 3                        # a missed tick: one more period
+
+
+def test_delay_histogram_percentiles_within_one_bin_of_numpy():
+    rng = np.random.default_rng(1)
+    delays = (rng.lognormal(np.log(4e5), 0.5, 20_000)).astype(np.int64)          # ~0.4 ms, ns
+    h = DelayHistogram()
+    for d in delays:
+        h.add(int(d))
+    for q, got in zip((50, 99, 99.9), h.percentiles_s(50, 99, 99.9)):
+        # the rank definition (the smallest delay with at least q % at or below it), to one 2 µs bin
+        assert got == pytest.approx(np.percentile(delays, q, method="inverted_cdf") * 1e-9 + 1e-6, abs=1.01e-6)
+    assert h.mean_s() == pytest.approx(delays.mean() * 1e-9, rel=1e-12) and h.max_ns == delays.max()
+    h.add(10**12)                                                                   # beyond 50 ms: last bin
+    assert h.percentiles_s(100)[0] == pytest.approx(1e3) and h.max_ns == 10**12
+
+
+def test_answer_latency_counts_first_answers_late_ones_and_unanswered_samples():
+    lat = AnswerLatency(1_000_000)
+    for k in range(100):
+        if k % 10:                                      # every 10th sample unanswered
+            lat.answered(k, 400_000 if k != 7 else 1_500_000)
+    lat.answered(8, 100)                                # a second answer to sample 8: ignored
+    stats = lat.stats(published=101)                    # 0..100 published; 100 may still be in flight
+    assert stats["answered_samples"] == 90 and stats["late_answers"] == 1
+    assert stats["unanswered_fraction"] == pytest.approx(0.10)
+    assert stats["answer_latency_p50_s"] == pytest.approx(400e-6, abs=2e-6)
+    assert stats["answer_latency_max_s"] == pytest.approx(1.5e-3)
+    lat.reset_statistics()
+    assert lat.stats(published=1)["answered_samples"] == 0
+
+
+def test_period_scheduler_reset_statistics_keeps_the_schedule():
+    s = PeriodScheduler(1_000_000, start_ns=0)
+    s.due(3_000_000 + 50_000)                           # two missed
+    s.reset_statistics()
+    assert s.due(4_000_000 + 10_000) == 1
+    stats = s.stats()
+    assert stats["missed_periods"] == 0 and stats["ticks"] == 1 and stats["missed_fraction"] == 0.0
+    assert stats["jitter_max_s"] == pytest.approx(10e-6)
 
 
 @pytest.mark.parametrize("kw, message", [

@@ -392,6 +392,18 @@ BAD_INPUTS = {
 }
 
 
+def test_unreadable_command_bytes_rejected_counted_and_warned(lockstep_bus):
+    """goal_current is read as bytes (omx_control.nodes.wire): bytes no JointState reader accepts are
+    rejected as "unreadable bytes" and the last valid command stays in force."""
+    proc, bus = lockstep_bus
+    bus.send("current", [0.3, 0.0, 0.0, 0.0], bus.latest().header.stamp)
+    assert bus.probe.wait_until(lambda: bus.latest().effort[0] == pytest.approx(KT * 0.3), 5.0)
+    bus.send_raw("current", b"\x00\x01\x00\x00" + b"\xff" * 40)
+    bus.diag(lambda d: int(d["omx_driver: bus"].get("rejected: unreadable bytes", 0)) == 1)
+    assert bus.probe.wait_until(lambda: "goal_current rejected: unreadable bytes" in proc.stderr, 5.0), proc.stderr
+    assert bus.latest().effort[0] == pytest.approx(KT * 0.3)
+
+
 @pytest.fixture
 def lockstep_bus(driver):
     proc, bus = driver(None, mode="lockstep", rate=1000.0, command_timeout=0.2, diagnostics_rate=20.0)
@@ -451,6 +463,22 @@ def test_realtime_mode_holds_the_latest_command(driver):
     count = len(bus.unique())
     assert bus.probe.wait_until(lambda: len(bus.unique()) >= count + 40, 5.0)    # 0.2 s later: still held
     assert all(m.effort[0] == pytest.approx(KT * 0.25) for m in bus.unique()[count:])
+
+
+def test_realtime_answer_latency_is_measured_and_reset_on_request(driver):
+    """Realtime: each state answered with its stamp -> diagnostics give the answer latency (command arrival at
+    the driver − sample time) and the unanswered fraction; ~/reset_statistics starts them again."""
+    proc, bus = driver(lambda m: ("current", [0.0] * 4), mode="realtime", rate=200.0, diagnostics_rate=10.0)
+    d = bus.diag(lambda d: int(d["omx_driver: bus"].get("answered_samples", 0)) >= 100, timeout=20.0)
+    s = {k: float(v) for k, v in d["omx_driver: bus"].items() if k.startswith(("answer_", "unanswered", "late"))}
+    assert 0.0 < s["answer_latency_p50_s"] <= s["answer_latency_p99_s"] <= s["answer_latency_max_s"]
+    assert s["answer_latency_p50_s"] < 5e-3                      # answered within the 5 ms period, mostly
+    assert s["unanswered_fraction"] < 0.2 and s["late_answers"] < 0.2 * int(d["omx_driver: bus"]["answered_samples"])
+    reply = bus.call(Trigger, "/omx_driver/reset_statistics", Trigger.Request())
+    assert reply.success, reply.message
+    count = int(d["omx_driver: bus"]["answered_samples"])
+    after = bus.diag(lambda d: 0 < int(d["omx_driver: bus"]["answered_samples"]) < count // 2)
+    assert int(after["omx_driver: bus"]["ticks"]) < count // 2
 
 
 def test_payload_parameter_loads_the_plant(driver):

@@ -21,7 +21,7 @@ import sys
 import time
 
 from omx_control.nodes import runtime  # first: covers Ctrl-C during the imports below
-from omx_control.nodes.runtime import declare, joint_state, stamp_to_ns
+from omx_control.nodes.runtime import declare, stamp_to_ns
 
 import numpy as np
 import yaml
@@ -37,6 +37,7 @@ from omx_control.config import config_path
 from omx_control.errors import ConfigError
 from omx_control.joint_io import JointInputError, JointOrder
 from omx_control.model import load_robot
+from omx_control.nodes.wire import FIELDS
 from omx_control.references import ReferenceSchedule
 
 try:  # seed 001 eq. 23 bound (lead's module)
@@ -172,11 +173,15 @@ class Controller(Node):
         self._check_pending = True
         self._stable_verdict = None
 
-        self.pub_current = self.create_publisher(JointState, "goal_current", runtime.COMMAND_QOS)
-        self.pub_effort = self.create_publisher(JointState, "goal_effort", runtime.COMMAND_QOS)
-        self.pub_reference = self.create_publisher(JointState, "reference", runtime.COMMAND_QOS)
-        self.create_subscription(JointState, "joint_states", self.on_joint_states,
-                                 runtime.SENSOR_QOS)
+        # the 1-4 kHz topics as CDR bytes (runtime.JointStatePublisher / subscribe_joint_states)
+        self.pub_current = runtime.JointStatePublisher(self, "goal_current", self.names, ("effort",),
+                                                       runtime.COMMAND_QOS)
+        self.pub_effort = runtime.JointStatePublisher(self, "goal_effort", self.names, ("effort",),
+                                                      runtime.COMMAND_QOS)
+        self.pub_reference = runtime.JointStatePublisher(self, "reference", self.names, FIELDS,
+                                                         runtime.COMMAND_QOS)
+        runtime.subscribe_joint_states(self, "joint_states", self.on_joint_states, runtime.SENSOR_QOS,
+                                       self.names)
         # GOAL_QOS (reliable, volatile) matches volatile publishers (ros2 topic pub, user code)
         # as well as latched ones (omx_goal)
         self.create_subscription(JointState, "goal", self.on_goal, runtime.GOAL_QOS)
@@ -234,17 +239,22 @@ class Controller(Node):
                 f"({detail} N·m/rad): the equilibrium may not be unique or at the goal")
 
     # ------------------------------------------------------------------ the tick
-    def on_joint_states(self, msg):
-        """Answer one sample: law -> saturation -> command + reference with the sample's stamp."""
+    def on_joint_states(self, sample):
+        """Answer one sample (runtime.Sample of a joint_states message): law -> saturation -> command +
+        reference with the sample's stamp."""
+        if sample.name is None:
+            self.bad_states += 1
+            self.warnings.note("bad joint_states skipped (unreadable bytes)", sample.frame_id)
+            return
         try:
-            q = self.order.order(msg.name, msg.position, field="position", limit=POSITION_LIMIT)
-            dq = self.order.order(msg.name, msg.velocity, field="velocity", limit=VELOCITY_LIMIT)
+            q = self.order.order(sample.name, sample.position, field="position", limit=POSITION_LIMIT)
+            dq = self.order.order(sample.name, sample.velocity, field="velocity", limit=VELOCITY_LIMIT)
         except JointInputError as err:
             self.bad_states += 1
             self.warnings.note(f"bad joint_states skipped ({err.reason})", str(err))
             return
-        stamp = msg.header.stamp
-        stamp_ns = stamp_to_ns(stamp)
+        sec, nanosec = sample.sec, sample.nanosec
+        stamp_ns = sec * 1_000_000_000 + nanosec
         if not self._fresh(q, stamp_ns):
             return
         t = (stamp_ns - self._epoch_ns) * 1e-9
@@ -252,11 +262,10 @@ class Controller(Node):
         u = laws.saturate(self.law(self.robot, q, dq, qd, dqd, ddqd, self.kp, self.kd),
                           self.torque_limit)
         if self.interface == "current":
-            self.pub_current.publish(joint_state(self.names, stamp, effort=u / self.torque_constant))
+            self.pub_current.publish(sec, nanosec, u / self.torque_constant)
         else:
-            self.pub_effort.publish(joint_state(self.names, stamp, effort=u))
-        self.pub_reference.publish(joint_state(self.names, stamp, position=qd, velocity=dqd,
-                                               effort=u))
+            self.pub_effort.publish(sec, nanosec, u)
+        self.pub_reference.publish(sec, nanosec, qd, dqd, u)
         self._t_last, self._q_last = t, q
         self._stamps[self._stamp_count % RATE_WINDOW] = stamp_ns
         self._stamp_count += 1

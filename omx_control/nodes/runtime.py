@@ -25,6 +25,8 @@ Contents:
 - `request_exit(code)`: a node (e.g. the goal CLI) ends its own run with an exit status.
 - `declare`: one call per parameter, with a ParameterDescriptor (description, ranges, read-only).
 - `stamp_to_ns`, `ns_to_stamp`, `joint_state`: message helpers (ns = int nanoseconds);
+- `JointStatePublisher`, `subscribe_joint_states`: the 1-4 kHz JointState topics as CDR bytes
+  (`wire.JointStateWire`), with ordinary messages as the fallback;
   `message_type("sensor_msgs/msg/JointState")` → the message class.
 - `ThrottledWarnings`: hot-path-free warnings (record a reason, a 1 Hz steady timer logs it).
 - `SENSOR_QOS`, `COMMAND_QOS` (reliable, depth 100), `LATCHED_QOS` (goal publishers),
@@ -62,10 +64,13 @@ from rclpy.exceptions import ParameterException  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
 from rclpy.qos import (  # noqa: E402
     DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
+
+from omx_control.nodes.wire import FIELDS, JointStateWire, Sample, WireError  # noqa: E402
 
 try:  # the RCLError type of the C extension (bad --ros-args syntax, ...)
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
@@ -74,7 +79,8 @@ except (ImportError, AttributeError):  # pragma: no cover
     _RCLError = RuntimeError
 
 __all__ = [
-    "COMMAND_QOS", "GOAL_QOS", "LATCHED_QOS", "SENSOR_QOS", "StartupInterrupt", "ThrottledWarnings",
+    "COMMAND_QOS", "GOAL_QOS", "JointStatePublisher", "LATCHED_QOS", "SENSOR_QOS", "Sample", "StartupInterrupt",
+    "ThrottledWarnings", "subscribe_joint_states",
     "declare", "install_startup_handlers", "joint_state", "message_type", "ns_to_stamp", "request_exit",
     "run_node", "stamp_to_ns", "stop_requested",
 ]
@@ -525,6 +531,86 @@ def message_type(type_name: str) -> type:
         return getattr(importlib.import_module(f"{package}.{kind}"), name)
     except (ImportError, AttributeError):
         raise ConfigError(f"message type {type_name!r}: not found (is the package installed?)") from None
+
+
+# --------------------------------------------------------------------------- JointState fast paths
+_WIRE_CHECKS: dict = {}
+
+
+def _wire(names: Sequence[str], fields: Sequence[str]):
+    """A JointStateWire for this layout if it passed its check against rclpy.serialization (cached per
+    process), else None (the callers then use ordinary messages)."""
+    wire = JointStateWire(names, fields)
+    key = (tuple(wire.names), wire.fields)
+    if key not in _WIRE_CHECKS:
+        _WIRE_CHECKS[key] = wire.verify()
+    return wire if _WIRE_CHECKS[key] is None else None
+
+
+class JointStatePublisher:
+    """Publisher of JointStates with fixed joint names and filled fields (e.g. effort for goal_current;
+    position, velocity, effort for joint_states and reference), written as CDR bytes by `JointStateWire`
+    (~2 µs instead of ~8-11 µs to build and convert a message), or as messages if the codec failed its check.
+
+        pub = JointStatePublisher(node, "goal_current", names, ("effort",), COMMAND_QOS)
+        pub.publish(stamp.sec, stamp.nanosec, current)          # (n,) arrays in FIELDS order
+    """
+
+    def __init__(self, node: Node, topic: str, names: Sequence[str], fields: Sequence[str],
+                 qos: QoSProfile) -> None:
+        self.publisher = node.create_publisher(JointState, topic, qos)
+        self.wire = _wire(names, fields)
+        self.names = list(names)
+        self.fields = tuple(f for f in FIELDS if f in fields)
+
+    def publish(self, sec: int, nanosec: int, *values) -> None:
+        self.publisher.publish(self.serialize(sec, nanosec, *values))
+
+    def serialize(self, sec: int, nanosec: int, *values):
+        """What `publish` sends: bytes, or a JointState without the codec (for a message built ahead)."""
+        if self.wire is not None:
+            return self.wire.encode(sec, nanosec, *values)
+        msg = joint_state(self.names, Time(sec=sec, nanosec=nanosec))
+        for field, value in zip(self.fields, values, strict=True):
+            setattr(msg, field, _doubles(value))
+        return msg
+
+    def get_subscription_count(self) -> int:
+        return self.publisher.get_subscription_count()
+
+
+def subscribe_joint_states(node: Node, topic: str, callback: Callable[[Sample], None], qos: QoSProfile,
+                           names: Sequence[str], fields: Sequence[str] = FIELDS):
+    """Subscription whose callback gets a `wire.Sample` (stamp, names, float64 arrays) of each JointState.
+
+    The bytes are read by `JointStateWire` (fixed offsets for messages with these names and fields, any other
+    JointState parsed in full, bytes in another representation by rclpy; ~3-6 µs instead of rclpy's ~9 µs
+    conversion), or, if the codec failed its check, converted by rclpy as usual. Bytes nothing can read reach
+    the callback as a Sample with `name` None and the reason in `frame_id` (count and skip it).
+    """
+    def from_message(msg):
+        return Sample(msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id, msg.name,
+                      np.asarray(msg.position, dtype=float), np.asarray(msg.velocity, dtype=float),
+                      np.asarray(msg.effort, dtype=float))
+
+    wire = _wire(names, fields)
+    if wire is None:
+        return node.create_subscription(JointState, topic, lambda msg: callback(from_message(msg)), qos)
+    decode = wire.decode
+
+    def on_bytes(data):
+        try:
+            sample = decode(data)
+        except WireError as err:            # e.g. another data representation: let rclpy read it
+            try:
+                sample = from_message(deserialize_message(data, JointState))
+            except Exception:  # noqa: BLE001 - unreadable bytes are bad input, not a crash
+                sample = Sample(0, 0, str(err), None, _NO_VALUES, _NO_VALUES, _NO_VALUES)
+        callback(sample)
+    return node.create_subscription(JointState, topic, on_bytes, qos, raw=True)
+
+
+_NO_VALUES = np.empty(0)
 
 
 # --------------------------------------------------------------------------- throttled warnings

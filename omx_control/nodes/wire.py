@@ -1,0 +1,210 @@
+"""sensor_msgs/JointState on the wire: the serialized (CDR) form, read and written without rclpy's message
+conversion, for the 1-4 kHz paths (joint_states, goal_current / goal_effort, reference).
+
+Why: rclpy turns every received message into a Python object (~9 µs for a 4-joint JointState here) and every
+published one back into C (~4 µs, plus ~4-7 µs to build it), and in the loop a process that slept between
+samples runs that code 3-5x slower than in a hot benchmark (caches and predictors are cold after each wake-up).
+A subscription with ``raw=True`` hands over the serialized bytes, and ``Publisher.publish(bytes)`` sends bytes
+as they are, so `JointStateWire` reads and writes the CDR itself: ~1 µs per message, on the same topics, with
+the same bytes as rclpy would send (other nodes see ordinary JointState messages).
+
+The format (OMG XCDR version 1, little endian, as rmw_fastrtps_cpp writes it): a 4-byte encapsulation header
+``00 01 00 00``, then, aligned relative to the byte after it: header.stamp.sec (int32), .nanosec (uint32),
+header.frame_id (uint32 length incl. NUL, bytes, NUL), name (uint32 count, then per name a uint32 length,
+bytes, NUL, each length 4-aligned), position, velocity, effort (uint32 count, then the float64 values 8-aligned).
+Padding bytes are not specified (rmw leaves them as they were): never compared.
+
+`verify()` checks the codec against rclpy.serialization once (the nodes call it at start-up and fall back to
+ordinary messages if it fails, e.g. under an rmw with another data representation).
+"""
+from __future__ import annotations
+
+import struct
+from typing import NamedTuple, Optional, Sequence
+
+import numpy as np
+
+__all__ = ["FIELDS", "JointStateWire", "WireError", "Sample", "parse"]
+
+FIELDS = ("position", "velocity", "effort")
+ENCAPSULATION = b"\x00\x01\x00\x00"          # CDR_LE (PLAIN_CDR, little endian), options 0
+_ORIGIN = len(ENCAPSULATION)                  # alignment is relative to the byte after the header
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+_EMPTY = np.empty(0)
+_EMPTY.flags.writeable = False
+_TAIL = (0, 1, 2, 3)                          # a writer may pad the end of a message to 4 bytes
+
+
+class WireError(ValueError):
+    """Bytes that are not a JointState in the expected representation."""
+
+
+class Sample(NamedTuple):
+    """A decoded JointState: stamp (sec, nanosec), the names (list of str), and read-only float64 views of the
+    message's bytes for position (rad), velocity (rad/s), effort (N·m, or A on goal_current); empty fields are
+    size-0 arrays."""
+    sec: int
+    nanosec: int
+    frame_id: str
+    name: list
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+    @property
+    def stamp_ns(self) -> int:
+        return self.sec * 1_000_000_000 + self.nanosec
+
+
+def _align(offset: int, size: int) -> int:
+    return offset + (-(offset - _ORIGIN)) % size
+
+
+def parse(data) -> Sample:
+    """Any serialized JointState (names, frame_id and fields of any length) -> Sample. WireError if the bytes
+    are not one (wrong header, truncated, counts past the end)."""
+    try:
+        if data[:2] != ENCAPSULATION[:2]:
+            raise WireError(f"encapsulation {bytes(data[:4]).hex()}: expected CDR little endian "
+                            f"({ENCAPSULATION.hex()})")
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        (length,) = _U32.unpack_from(data, 12)
+        frame_id = bytes(data[16:16 + length - 1]).decode()
+        offset = _align(16 + length, 4)
+        (count,) = _U32.unpack_from(data, offset)
+        offset += 4
+        names = []
+        for _ in range(count):
+            offset = _align(offset, 4)
+            (length,) = _U32.unpack_from(data, offset)
+            offset += 4
+            names.append(bytes(data[offset:offset + length - 1]).decode())
+            offset += length
+        arrays = []
+        for _ in FIELDS:
+            offset = _align(offset, 4)
+            (count,) = _U32.unpack_from(data, offset)
+            offset += 4
+            if count:
+                offset = _align(offset, 8)
+                arrays.append(np.frombuffer(data, "<f8", count, offset))
+                offset += 8 * count
+            else:
+                arrays.append(_EMPTY)
+    except (struct.error, ValueError, UnicodeDecodeError) as exc:
+        if isinstance(exc, WireError):
+            raise
+        raise WireError(f"not a serialized JointState ({exc})") from None
+    return Sample(sec, nanosec, frame_id, names, *arrays)
+
+
+class JointStateWire:
+    """Serialized JointStates with the joint names `names` (in this order), frame_id "" and the fields
+    `fields` filled (one value per joint), the others empty.
+
+    encode(stamp, ...) -> bytes for Publisher.publish; decode(data) -> Sample for a raw subscription: a message
+    of exactly this layout is read at fixed offsets (the names list returned is `names` itself), any other
+    JointState through `parse`.
+    """
+
+    def __init__(self, names: Sequence[str], fields: Sequence[str] = FIELDS):
+        unknown = set(fields) - set(FIELDS)
+        if unknown:
+            raise ValueError(f"fields {sorted(unknown)}: expected some of {FIELDS}")
+        self.names = list(names)
+        self.fields = tuple(f for f in FIELDS if f in fields)
+        n = len(self.names)
+        buf = bytearray(ENCAPSULATION)
+        buf += bytes(8)                                           # stamp
+        buf += _U32.pack(1) + b"\x00"                             # frame_id ""
+        self._checks = []                                         # (offset, bytes) that identify the layout
+        buf += bytes(_align(len(buf), 4) - len(buf))
+        self._checks.append((len(buf), _U32.pack(n)))
+        buf += _U32.pack(n)
+        for name in self.names:
+            buf += bytes(_align(len(buf), 4) - len(buf))
+            raw = name.encode()
+            span = _U32.pack(len(raw) + 1) + raw + b"\x00"
+            self._checks.append((len(buf), span))
+            buf += span
+        self.offsets = {}
+        for field in FIELDS:
+            buf += bytes(_align(len(buf), 4) - len(buf))
+            count = n if field in self.fields else 0
+            self._checks.append((len(buf), _U32.pack(count)))
+            buf += _U32.pack(count)
+            if count:
+                buf += bytes(_align(len(buf), 8) - len(buf))
+                self.offsets[field] = len(buf)
+                buf += bytes(8 * count)
+        self.size = len(buf)
+        self._template = buf
+        self._n = n
+        self._frame = bytes(buf[12:17])                          # frame_id length 1 + NUL
+        self._slots = [(self.offsets[f], self.offsets[f] + 8 * n) for f in self.fields]
+        self._views = [self.offsets.get(f) for f in FIELDS]
+        # the encapsulation header, then the counts and names (padding never compared)
+        self._checks = [(0, 2, ENCAPSULATION[:2])] + [(o, o + len(b), b) for o, b in self._checks]
+
+    # ------------------------------------------------------------------------------------------ out
+    def encode(self, sec: int, nanosec: int, *values) -> bytes:
+        """Bytes of one message: stamp (sec, nanosec) and one (n,) float64 array per field of `fields`, in
+        FIELDS order (e.g. encode(s, ns, effort) for a command, encode(s, ns, q, dq, tau) for a state)."""
+        buf = self._template
+        _STAMP.pack_into(buf, 4, sec, nanosec)
+        for (start, end), value in zip(self._slots, values, strict=True):
+            data = value.tobytes() if type(value) is np.ndarray and value.dtype == np.float64 else \
+                np.asarray(value, dtype=np.float64).tobytes()
+            if len(data) != end - start:
+                raise ValueError(f"{len(data) // 8} values for {self._n} joints")
+            buf[start:end] = data
+        return bytes(buf)
+
+    def encode_ns(self, stamp_ns: int, *values) -> bytes:
+        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        return self.encode(sec, nanosec, *values)
+
+    # ------------------------------------------------------------------------------------------- in
+    def decode(self, data) -> Sample:
+        """A received message -> Sample (fixed offsets when it has this layout, else `parse`)."""
+        if len(data) - self.size in _TAIL and data[12:17] == self._frame:
+            for offset, end, expected in self._checks:
+                if data[offset:end] != expected:
+                    return parse(data)
+            sec, nanosec = _STAMP.unpack_from(data, 4)
+            n, frombuffer = self._n, np.frombuffer
+            p, v, e = [_EMPTY if offset is None else frombuffer(data, "<f8", n, offset) for offset in self._views]
+            return Sample(sec, nanosec, "", self.names, p, v, e)
+        return parse(data)
+
+    # ------------------------------------------------------------------------------------------ check
+    def verify(self) -> Optional[str]:
+        """None if encode/decode agree with rclpy.serialization for this layout, else what differs."""
+        from rclpy.serialization import deserialize_message, serialize_message
+        from sensor_msgs.msg import JointState
+
+        rng = np.random.default_rng(7)
+        values = [rng.standard_normal(self._n) for _ in self.fields]
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 1_765_000_000, 123_456_789
+        msg.name = list(self.names)
+        for field, value in zip(self.fields, values):
+            setattr(msg, field, value.tolist())
+        try:
+            theirs = serialize_message(msg)
+            ours = deserialize_message(self.encode(1_765_000_000, 123_456_789, *values), JointState)
+            decoded = self.decode(theirs)
+        except Exception as exc:  # noqa: BLE001 - any failure means: do not use the codec
+            return f"{type(exc).__name__}: {exc}"
+        if (ours.header.stamp.sec, ours.header.stamp.nanosec) != (1_765_000_000, 123_456_789) or \
+                list(ours.name) != self.names or ours.header.frame_id != "":
+            return "encoded header or names differ from rclpy's reading of them"
+        for field, value in zip(FIELDS, (getattr(ours, f) for f in FIELDS)):
+            expected = values[self.fields.index(field)] if field in self.fields else _EMPTY
+            if not np.array_equal(np.asarray(value, dtype=float), expected) or \
+                    not np.array_equal(getattr(decoded, field), expected):
+                return f"field {field} differs from rclpy's serialization"
+        if decoded.stamp_ns != 1_765_000_000_123_456_789 or decoded.name != self.names:
+            return "decoded header or names differ from rclpy's serialization"
+        return None

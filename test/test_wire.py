@@ -1,0 +1,86 @@
+"""JointState CDR codec (omx_control.nodes.wire) against rclpy.serialization, the reference for the bytes
+rmw_fastrtps_cpp sends (XCDR1 little endian): what the nodes publish must read back as the same message
+with rclpy, and every JointState rclpy writes must decode to the same values."""
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+
+from omx_control.nodes.wire import FIELDS, JointStateWire, WireError, parse
+
+NAMES = ["joint1", "joint2", "joint3", "joint4"]
+RNG = np.random.default_rng(3)
+
+
+def message(names, stamp=(1_765_000_000, 987_654_321), frame_id="", **fields):
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+    msg.header.frame_id = frame_id
+    msg.name = list(names)
+    for key, value in fields.items():
+        setattr(msg, key, [float(v) for v in value])
+    return msg
+
+
+@pytest.mark.parametrize("fields", [FIELDS, ("effort",), ("position",), ("position", "velocity")])
+@pytest.mark.parametrize("names", [NAMES, ["a", "bb", "ccc", "dddd", "eeeee"], ["shoulder_pan_joint"]])
+def test_encode_reads_back_with_rclpy_exactly(names, fields):
+    wire = JointStateWire(names, fields)
+    assert wire.verify() is None
+    values = [RNG.standard_normal(len(names)) for _ in wire.fields]
+    msg = deserialize_message(wire.encode(12, 345_678_901, *values), JointState)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (12, 345_678_901, "")
+    assert list(msg.name) == names
+    for field in FIELDS:
+        expected = values[wire.fields.index(field)] if field in wire.fields else []
+        assert np.array_equal(np.asarray(getattr(msg, field), dtype=float), expected), field   # bit-exact
+    again = deserialize_message(wire.encode_ns(5_000_000_001, *values), JointState)
+    assert (again.header.stamp.sec, again.header.stamp.nanosec) == (5, 1)
+
+
+def test_decode_of_the_expected_layout_uses_fixed_offsets_and_matches_rclpy():
+    wire = JointStateWire(NAMES)
+    q, dq, tau = (RNG.standard_normal(4) for _ in range(3))
+    sample = wire.decode(serialize_message(message(NAMES, position=q, velocity=dq, effort=tau)))
+    assert sample.name is wire.names                      # the fast path hands back the expected list itself
+    assert sample.stamp_ns == 1_765_000_000_987_654_321 and sample.frame_id == ""
+    assert np.array_equal(sample.position, q) and np.array_equal(sample.velocity, dq)
+    assert np.array_equal(sample.effort, tau)
+
+
+@pytest.mark.parametrize("case", ["reordered", "frame_id", "fewer fields", "other names", "empty"])
+def test_decode_of_any_other_joint_state_parses_it_in_full(case):
+    names, kw = NAMES, dict(position=[0.1, 0.2, 0.3, 0.4], velocity=[1, 2, 3, 4], effort=[5, 6, 7, 8])
+    frame_id = ""
+    if case == "reordered":
+        names = NAMES[::-1]
+    elif case == "frame_id":
+        frame_id = "base_link"
+    elif case == "fewer fields":
+        kw = dict(position=[0.1, 0.2, 0.3, 0.4])
+    elif case == "other names":
+        names = ["j1", "j2", "j3", "j4"]
+    else:
+        names, kw = [], {}
+    data = serialize_message(message(names, frame_id=frame_id, **kw))
+    sample = JointStateWire(NAMES).decode(data)
+    assert sample.name == names and sample.frame_id == frame_id
+    for field in FIELDS:
+        assert np.array_equal(getattr(sample, field), np.asarray(kw.get(field, []), dtype=float)), field
+    full = parse(data)
+    assert full[:4] == sample[:4] and all(np.array_equal(a, b) for a, b in zip(full[4:], sample[4:]))
+
+
+@pytest.mark.parametrize("data", [b"", b"\x00\x01\x00\x00", b"\x00\x00\x00\x00" + bytes(40),
+                                  b"\x00\x01\x00\x00" + b"\xff" * 40])
+def test_bytes_that_are_no_joint_state_raise_wire_error(data):
+    with pytest.raises(WireError):
+        JointStateWire(NAMES).decode(data)
+
+
+def test_encode_refuses_a_value_count_other_than_the_joint_count():
+    wire = JointStateWire(NAMES, ("effort",))
+    with pytest.raises(ValueError, match="3 values for 4 joints"):
+        wire.encode(0, 0, [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="fields"):
+        JointStateWire(NAMES, ("torque",))
