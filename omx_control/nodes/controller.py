@@ -167,6 +167,7 @@ class Controller(Node):
         self._stamp_check = True       # stamps comparable with our clock (decided at sample 1)
         self._pending_goal = None      # goal received before the first sample
         self._events = []              # log lines recorded in the tick, written by the timer
+        self._clock = self.get_clock()
         self._stamps = np.zeros(RATE_WINDOW, dtype=np.int64)
         self._stamp_count = 0
         self._rate_checked = None      # rate (Hz) of the last stability check
@@ -280,7 +281,7 @@ class Controller(Node):
         if self._epoch_ns is None:
             self._start(q, stamp_ns)
             return True
-        if self._stamp_check and self.get_clock().now().nanoseconds - stamp_ns > self.stale_timeout_ns:
+        if self._stamp_check and self._now_ns() - stamp_ns > self.stale_timeout_ns:
             self.stale_samples += 1
             if not self._stale:
                 self._stale, self._stale_since = True, self._last_arrival
@@ -304,10 +305,16 @@ class Controller(Node):
                                          f"{self._last_arrival - self._stale_since:.3f} s: {what}"))
         return True
 
+    def _now_ns(self):
+        """The node's clock (ns): system time unless ROS time (use_sim_time + /clock) is active; time.time_ns()
+        is the same value for ~0.05 µs instead of ~2 µs for Clock.now() (the stale check runs every tick)."""
+        clock = self._clock
+        return clock.now().nanoseconds if clock.ros_time_is_active else time.time_ns()
+
     def _start(self, q, stamp_ns):
         """First sample: clock epoch, hold the measured position (or apply an early goal)."""
         self._epoch_ns = stamp_ns
-        age = self.get_clock().now().nanoseconds - stamp_ns
+        age = self._now_ns() - stamp_ns
         self._stamp_check = abs(age) < 1_000_000_000
         self.schedule.hold(q, 0.0)
         if self._pending_goal is not None:

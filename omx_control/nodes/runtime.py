@@ -598,7 +598,7 @@ def subscribe_joint_states(node: Node, topic: str, callback: Callable[[Sample], 
         return node.create_subscription(JointState, topic, lambda msg: callback(from_message(msg)), qos)
     decode = wire.decode
 
-    def on_bytes(data):
+    def deliver(data):
         try:
             sample = decode(data)
         except WireError as err:            # e.g. another data representation: let rclpy read it
@@ -607,7 +607,22 @@ def subscribe_joint_states(node: Node, topic: str, callback: Callable[[Sample], 
             except Exception:  # noqa: BLE001 - unreadable bytes are bad input, not a crash
                 sample = Sample(0, 0, str(err), None, _NO_VALUES, _NO_VALUES, _NO_VALUES)
         callback(sample)
-    return node.create_subscription(JointState, topic, on_bytes, qos, raw=True)
+
+    def on_bytes(data):
+        deliver(data)
+        # The executor takes one message per "new message" event. Twice in ~20 bench runs on a loaded machine
+        # every answer came a constant 284 / 588 ms late: a queue that never drained, as if events had been
+        # lost. So a waiting message never depends on a later event: take whatever else is waiting, in order,
+        # after each one (~1 µs when the queue is empty, after the callback's own publishes).
+        handle = subscription.handle
+        while True:
+            with handle:
+                taken = handle.take_message(JointState, True)
+            if taken is None:
+                return
+            deliver(taken[0])
+    subscription = node.create_subscription(JointState, topic, on_bytes, qos, raw=True)
+    return subscription
 
 
 _NO_VALUES = np.empty(0)
