@@ -98,26 +98,6 @@ def percentiles(values_ns):
     return dict(p50=np.percentile(v, 50), p99=np.percentile(v, 99), p999=np.percentile(v, 99.9), max=v.max())
 
 
-def cpu_times():
-    """/proc/stat's aggregate cpu line: (user+nice, system+irq+softirq, idle+iowait, steal) in clock ticks,
-    or None where it is not readable."""
-    try:
-        with open("/proc/stat") as f:
-            v = [int(x) for x in f.readline().split()[1:9]]
-    except (OSError, ValueError):
-        return None
-    return (v[0] + v[1], v[2] + v[5] + v[6], v[3] + v[4], v[7])
-
-
-def cpu_share(before, after):
-    """Fractions of the machine's CPU time between two cpu_times(): user, system, idle, steal."""
-    if before is None or after is None:
-        return None
-    d = [b - a for a, b in zip(before, after)]
-    total = sum(d) or 1
-    return [x / total for x in d]
-
-
 def bus_values(diagnostics):
     """The driver's bus status of a DiagnosticArray as {key: value} (None if absent)."""
     for status in diagnostics.status:
@@ -187,12 +167,11 @@ class Phase:
             if goals:
                 while goal.get_subscription_count() == 0:
                     spin_for(0.05)
-            t0, cpu0 = time.monotonic(), cpu_times()
+            t0 = time.monotonic()
             for k, target in enumerate(goals):
                 goal.publish(joint_state(NAMES, 0, position=target))
                 spin_for(args.duration * (k + 1) / len(goals) - (time.monotonic() - t0))
             spin_for(args.duration - (time.monotonic() - t0))
-            self.cpu = cpu_share(cpu0, cpu_times())
             latest.pop("bus", None)
             while "bus" not in latest:                      # the next diagnostics message
                 spin_for(0.05)
@@ -210,7 +189,7 @@ class Phase:
                 out.close()
             executor.shutdown()
             node.destroy_node()
-        return startup, last, self.cpu
+        return startup, last
 
 
 def main():
@@ -259,7 +238,7 @@ def main():
           f" and ~/reset_statistics):")
     print(head + f" {'late':>7s} {'unanswered':>10s} {'missed periods':>14s}")
     results = {}
-    for name, (startup, last, cpu) in (("echo", echo), ("controller", controller)):
+    for name, (startup, last) in (("echo", echo), ("controller", controller)):
         p = {key: 1e3 * float(last[f"answer_latency_{key}_s"]) for key in ("p50", "p99", "p999", "max")}
         answered, unanswered = int(last["answered_samples"]), float(last["unanswered_fraction"])
         row("baseline echo node" if name == "echo" else "controller goal_current", p,
@@ -268,9 +247,6 @@ def main():
               f"{1e3 * float(last['jitter_mean_s']):.3f} ms, p99 {1e3 * float(last['jitter_p99_s']):.3f} ms; "
               f"start-up (driver start + 2 s): max {1e3 * float(startup['answer_latency_max_s']):.1f} ms, "
               f"{100 * float(startup['unanswered_fraction']):.2f} % unanswered")
-        if cpu is not None:
-            print(f"  {'':30s} machine CPU during the phase: user {100 * cpu[0]:.0f} %, system {100 * cpu[1]:.0f} %, "
-                  f"idle {100 * cpu[2]:.0f} %, steal (host took the vCPUs) {100 * cpu[3]:.2f} %")
         results[name] = (p, unanswered, answered)
     (pc, uc, nc), (pe, _, ne) = results["controller"], results["echo"]
     print(f"  samples answered: controller {nc}, echo {ne}; ratio controller / echo: callback p50 "

@@ -15,7 +15,8 @@ model of `omx_control.model.load_robot` (its dynamics accept a leading batch axi
 Sign convention (DESIGN §5): e = θd − θ, ė = θ̇d − θ̇, u = Kp e + Kd ė (+ model terms). Seed 002
 writes e = θ − θd and τ = −Kp e − Kv ė: the same law.
 
-The single-sample path (q of shape (n,)) costs a few numpy operations plus one model kernel call, so it fits inside a 1–4 kHz joint_states callback.
+The single-sample path (q of shape (n,)) costs a few numpy operations plus one model kernel call, so it
+fits inside a 1–4 kHz joint_states callback.
 """
 from __future__ import annotations
 

@@ -159,8 +159,9 @@ class AnswerLatency:
 
     `answered(k, latency_ns)` for a valid command stamped with sample k; only the first answer of a sample
     counts (the last `window` samples are remembered for that). `stats(published)`: latency p50 / p99 /
-    p99.9 / max (s) since start (or the last reset), answers later than one period (the sample after it was already due), and
-    the fraction of published samples (all but the newest, which may still be in flight) without an answer.
+    p99.9 / max (s) since start (or the last reset), answers later than one period (the sample after it was
+    already due), and the fraction of published samples (all but the newest, which may still be in flight)
+    without an answer.
     """
 
     def __init__(self, period_ns: int, window: int = 4096):

@@ -266,9 +266,9 @@ class DriverNode(Node):
 class RealtimeLoop(threading.Thread):
     """Realtime mode's period thread: sleeps to `spin_wait` before each period's wall-clock deadline (monotonic
     clock), busy-waits the rest (a sleep alone wakes ~0.1 ms late here, and that lateness adds to every state's
-    age), then `node.on_tick`. With a priority > 0 it asks for SCHED_FIFO (what ros2_control's thread_priority does) for
-    itself and, one level lower, for the executor thread, so the periods keep time on a loaded machine;
-    refused -> normal scheduling, reported in diagnostics and warned once."""
+    age), then `node.on_tick`. With a priority > 0 it asks for SCHED_FIFO (what ros2_control's thread_priority
+    does) for itself and, one level lower, for the executor thread, so the periods keep time on a loaded
+    machine; refused -> normal scheduling, reported in diagnostics and warned once."""
 
     def __init__(self, node: DriverNode, priority: int, spin_wait_s: float = 0.0):
         super().__init__(name="omx_driver-realtime", daemon=True)

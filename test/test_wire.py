@@ -84,3 +84,25 @@ def test_encode_refuses_a_value_count_other_than_the_joint_count():
         wire.encode(0, 0, [1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="fields"):
         JointStateWire(NAMES, ("torque",))
+
+
+def test_without_a_verified_codec_the_nodes_fall_back_to_ordinary_messages(probe, monkeypatch):
+    """runtime.JointStatePublisher / subscribe_joint_states when the codec failed its start-up check (e.g. an
+    rmw with another data representation): JointState messages with the same content, same callback API."""
+    from omx_control.nodes import runtime
+    names = ["fa", "fb"]
+    monkeypatch.setitem(runtime._WIRE_CHECKS, (tuple(names), ("effort",)), "forced failure")
+    monkeypatch.setitem(runtime._WIRE_CHECKS, (tuple(names), FIELDS), "forced failure")
+    pub = runtime.JointStatePublisher(probe.node, "wire_fallback", names, ("effort",), runtime.COMMAND_QOS)
+    assert pub.wire is None
+    msg = pub.serialize(3, 4, np.array([1.5, -2.5]))
+    assert isinstance(msg, JointState) and list(msg.name) == names and list(msg.effort) == [1.5, -2.5]
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (3, 4)
+    got = []
+    sub = runtime.subscribe_joint_states(probe.node, "wire_fallback", got.append, runtime.COMMAND_QOS, names)
+    assert not sub.raw
+    assert probe.wait_for_subscribers(pub.publisher, timeout=10.0)
+    pub.publish(3, 4, np.array([1.5, -2.5]))
+    assert probe.wait_until(lambda: got, 5.0)
+    assert got[0].name == names and got[0].stamp_ns == 3_000_000_004 and np.array_equal(got[0].effort, [1.5, -2.5])
+    assert got[0].position.size == 0
