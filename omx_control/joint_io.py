@@ -109,21 +109,17 @@ class JointOrder:
         if n_names != len(values):
             raise JointInputError(LENGTH, field, f"{n_names} names, {len(values)} values")
         perm = self._permutation(names, field)
+        raw = np.array(values, dtype=float)
+        out = raw if perm is None else raw[perm]
         if isinstance(limit, float):
             # a scalar bound is checked on the message's own floats (~0.3 µs for 4, a numpy check ~1.5 µs);
             # one comparison covers both checks: NaN fails <=, and inf exceeds any finite bound
             ok = all(-limit <= v <= limit for v in values)
-            raw = np.array(values, dtype=float)
-            out = raw if perm is None else raw[perm]
-            if not ok:
-                self._reject_values(out, limit, field)
-            return out
-        raw = np.array(values, dtype=float)
-        out = raw if perm is None else raw[perm]
-        if limit is None:
-            if not np.isfinite(out).all():
-                self._reject_values(out, None, field)
-        elif not (np.abs(out) <= limit).all():
+        elif limit is None:
+            ok = np.isfinite(out).all()
+        else:
+            ok = (np.abs(out) <= limit).all()
+        if not ok:
             self._reject_values(out, limit, field)
         return out
 

@@ -34,8 +34,6 @@ def test_encode_reads_back_with_rclpy_exactly(names, fields):
     for field in FIELDS:
         expected = values[wire.fields.index(field)] if field in wire.fields else []
         assert np.array_equal(np.asarray(getattr(msg, field), dtype=float), expected), field   # bit-exact
-    again = deserialize_message(wire.encode_ns(5_000_000_001, *values), JointState)
-    assert (again.header.stamp.sec, again.header.stamp.nanosec) == (5, 1)
 
 
 def test_decode_of_the_expected_layout_uses_fixed_offsets_and_matches_rclpy():

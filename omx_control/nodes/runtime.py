@@ -575,9 +575,6 @@ class JointStatePublisher:
             setattr(msg, field, _doubles(value))
         return msg
 
-    def get_subscription_count(self) -> int:
-        return self.publisher.get_subscription_count()
-
 
 def subscribe_joint_states(node: Node, topic: str, callback: Callable[[Sample], None], qos: QoSProfile,
                            names: Sequence[str], fields: Sequence[str] = FIELDS):

@@ -161,10 +161,6 @@ class JointStateWire:
             buf[start:end] = data
         return bytes(buf)
 
-    def encode_ns(self, stamp_ns: int, *values) -> bytes:
-        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-        return self.encode(sec, nanosec, *values)
-
     # ------------------------------------------------------------------------------------------- in
     def decode(self, data) -> Sample:
         """A received message -> Sample (fixed offsets when it has this layout, else `parse`)."""
