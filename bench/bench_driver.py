@@ -99,6 +99,17 @@ class Harness:
         self.rclpy.try_shutdown()
 
 
+def measure_rate(h, counter, steps, timeout, active, sub):
+    """Events per second while counter[0] grows by `steps` (within `timeout` s); then stops the answering
+    (active[0] = False) and drops the subscription."""
+    t0, c0 = time.perf_counter(), counter[0]
+    h.spin_until(lambda: counter[0] >= c0 + steps, timeout)
+    rate = (counter[0] - c0) / (time.perf_counter() - t0)
+    active[0] = False
+    h.node.destroy_subscription(sub)
+    return rate
+
+
 def echo_baseline(h, steps):
     """Round trips per second through test/helpers/sample_node.py (ping -> pong)."""
     from sensor_msgs.msg import JointState
@@ -119,12 +130,7 @@ def echo_baseline(h, steps):
             raise RuntimeError("echo node did not come up")
         ping.publish(joint_state(names, 0, position=[0.0, 0.0]))
         h.spin_until(lambda: count[0] >= 100, 30)
-        t0, c0 = time.perf_counter(), count[0]
-        h.spin_until(lambda: count[0] >= c0 + steps, 120)
-        rate = (count[0] - c0) / (time.perf_counter() - t0)
-        active[0] = False
-        h.node.destroy_subscription(sub)
-        return rate
+        return measure_rate(h, count, steps, 120, active, sub)
     finally:
         stop(proc)
 
@@ -151,12 +157,7 @@ def lockstep_rate(h, steps, rate_hz):
         sub = h.node.create_subscription(JointState, "joint_states", on_state, SENSOR_QOS)
         if not h.spin_until(lambda: seen[0] >= 200, 60):
             raise RuntimeError(f"lockstep driver did not run: {proc.stderr.read() if proc.poll() is not None else ''}")
-        t0, c0 = time.perf_counter(), seen[0]
-        h.spin_until(lambda: seen[0] >= c0 + steps, 300)
-        per_s = (seen[0] - c0) / (time.perf_counter() - t0)
-        active[0] = False
-        h.node.destroy_subscription(sub)
-        return per_s
+        return measure_rate(h, seen, steps, 300, active, sub)
     finally:
         stop(proc)
 

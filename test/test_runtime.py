@@ -40,18 +40,11 @@ def assert_clean(stderr: str) -> None:
 
 
 # --------------------------------------------------------------------------- exit contract
-def test_sigint_while_spinning_exits_0_without_output_on_stderr(launch):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_while_spinning_exits_0_without_output_on_stderr(launch, sig):
     proc = start_sample(launch)
     assert proc.wait_for_output("sample_node: ready", timeout=20), proc.stderr
-    proc.send_signal(signal.SIGINT)
-    assert proc.wait(10) == 0
-    assert proc.stderr.strip() == ""
-
-
-def test_sigterm_while_spinning_exits_0_without_output_on_stderr(launch):
-    proc = start_sample(launch)
-    assert proc.wait_for_output("sample_node: ready", timeout=20), proc.stderr
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(sig)
     assert proc.wait(10) == 0
     assert proc.stderr.strip() == ""
 
