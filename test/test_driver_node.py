@@ -469,6 +469,11 @@ def test_realtime_answer_latency_is_measured_and_reset_on_request(driver):
     """Realtime: each state answered with its stamp -> diagnostics give the answer latency (command arrival at
     the driver − sample time) and the unanswered fraction; ~/reset_statistics starts them again."""
     proc, bus = driver(lambda m: ("current", [0.0] * 4), mode="realtime", rate=200.0, diagnostics_rate=10.0)
+    bus.diag(lambda d: int(d["omx_driver: bus"].get("answered_samples", 0)) >= 1, timeout=20.0)
+    # the states published before the probe's answers were matched stay unanswered (start-up, up to seconds on a
+    # loaded machine): count from now on
+    assert bus.call(Trigger, "/omx_driver/reset_statistics", Trigger.Request()).success
+    bus.diagnostics.clear()
     d = bus.diag(lambda d: int(d["omx_driver: bus"].get("answered_samples", 0)) >= 100, timeout=20.0)
     s = {k: float(v) for k, v in d["omx_driver: bus"].items() if k.startswith(("answer_", "unanswered", "late"))}
     assert 0.0 < s["answer_latency_p50_s"] <= s["answer_latency_p99_s"] <= s["answer_latency_max_s"]
