@@ -1,6 +1,7 @@
 # Default parameters of the simulated driver (node omx_driver), as a ROS 2 params file:
 #   omx_driver --ros-args --params-file config/driver.yaml
-# Values are the node's built-in defaults (DESIGN §6); edit a copy for an experiment.
+# Values are the node's built-in defaults (DESIGN §6) except bus_watchdog (the node's default, like the
+# servo's, is 0 = off; here it is on: a dead controller cuts the current); edit a copy for an experiment.
 omx_driver:
   ros__parameters:
     robot: omx_x                      # config/robots/<name>.yaml, or a path to a robot YAML
@@ -14,7 +15,8 @@ omx_driver:
     motor_model: ideal                # ideal (seed 000) | dc_motor (seed 001 eqs. (1)-(2), (33))
     torque_constant: 1.78             # N·m/A
     current_limit: 3.20917            # A = 1193 × 2.69 mA (XM430 default and maximum)
-    bus_watchdog: 0                   # 20 ms units, 0 = off
+    bus_watchdog: 5                   # 20 ms units: 100 ms without a command -> current 0 (XM430 default 0 = off);
+                                      # arms with the first accepted command; re-arm with ~/reboot or ~/torque_enable
     friction: false                   # viscous + Coulomb friction from the servo config
     quantize: false                   # 2.69 mA goal current, 4096 pulse/rev, 0.229 rpm reports
     overload_time: 1.0                # s at the Current Limit before Hardware Error bit 5

@@ -8,7 +8,9 @@
 - `lockstep`: one period is integrated per answered state (or per `command_timeout` once a first valid command
   arrived); sample times are t0 + k T exactly;
 - `realtime`: `PeriodScheduler` turns wall-clock ticks into the number of periods due, counting missed periods
-  and jitter. A command stamped with the newest published sample *answers* it: the period that follows is
+  and jitter. Samples are on the wall clock: sample k is stamped start + k T whatever happened before it;
+  after a stall at most MAX_CATCH_UP_S of the missed periods are integrated (zero-order hold), the rest are
+  skipped (counted), so a state is never published with a stamp behind wall time. A command stamped with the newest published sample *answers* it: the period that follows is
   integrated at once (`integrate_ahead`), so the tick at the next sample time only publishes (`tick`) and the
   plant's cost stays off the state -> command -> state path; `AnswerLatency` keeps how long after its sample
   time each published state was answered. Any other valid command is held from the next period on;
@@ -60,6 +62,10 @@ class DriverConfig:
 
 
 AUTO_STEP_S = 0.25e-3
+#: Realtime: after a stall, at most this much simulated time (s) is integrated at once with the command in force
+#: (~1.5 ms of CPU at 1 kHz); the rest of the missed samples are skipped: the simulated arm does not move over
+#: them (its process was not running), and the next state is stamped with its wall-clock sample time.
+MAX_CATCH_UP_S = 0.02
 
 
 def auto_substeps(rate_hz: float) -> int:
@@ -108,27 +114,32 @@ class DelayHistogram:
 class PeriodScheduler:
     """Realtime bookkeeping: which periods are due at a wall-clock tick, missed periods and jitter.
 
-    Period k is scheduled at start_ns + k·period_ns (k = 1, 2, ...). `due(now_ns)` returns how many periods
-    to integrate now (0 for an early wake-up); more than one means the tick(s) in between were missed.
+    Period k is scheduled at start_ns + k·period_ns (k = 1, 2, ...) on the monotonic clock: the bus samples on
+    the wall clock. `due(now_ns)` returns how many periods have elapsed since the last tick (0 for an early
+    wake-up); more than one means the tick(s) in between were missed (a stall of the process), and the next
+    deadline is the next period after `now_ns` whatever the stall was (the schedule never falls behind).
     Jitter = lateness of the tick behind the schedule of the latest due period, over every tick since start.
     """
 
-    def __init__(self, period_ns: int, start_ns: int, max_catch_up: int = 50):
+    def __init__(self, period_ns: int, start_ns: int):
         self.period_ns = int(period_ns)
         self.start_ns = int(start_ns)
         self.done = 0
         self.ticks = 0
         self.missed = 0
-        self.dropped = 0
-        self.max_catch_up = int(max_catch_up)
         self.jitter = DelayHistogram()
         self._base = 0                       # periods done at the last reset_statistics
 
     def reset_statistics(self) -> None:
         """Counters and jitter from now on (the schedule itself is kept)."""
-        self.ticks = self.missed = self.dropped = 0
+        self.ticks = self.missed = 0
         self.jitter = DelayHistogram()
         self._base = self.done
+
+    @property
+    def next_deadline_ns(self) -> int:
+        """Scheduled time of the next period (monotonic ns)."""
+        return self.start_ns + (self.done + 1) * self.period_ns
 
     def due(self, now_ns: int) -> int:
         target = (int(now_ns) - self.start_ns) // self.period_ns
@@ -138,18 +149,14 @@ class PeriodScheduler:
         self.ticks += 1
         self.missed += due - 1
         self.jitter.add(now_ns - self.start_ns - target * self.period_ns)
-        if due > self.max_catch_up:          # a long stall: do not spiral, let the simulation fall behind
-            self.dropped += due - self.max_catch_up
-            self.done = target - self.max_catch_up
-            due = self.max_catch_up
-        self.done += due
+        self.done = target
         return due
 
     def stats(self) -> dict:
         """missed periods, their fraction, jitter mean / p99 / max (s) since start (or the last reset)."""
-        scheduled = self.done - self._base + self.dropped
+        scheduled = self.done - self._base
         (p99,) = self.jitter.percentiles_s(99)
-        return {"ticks": self.ticks, "missed_periods": self.missed, "dropped_periods": self.dropped,
+        return {"ticks": self.ticks, "missed_periods": self.missed,
                 "missed_fraction": self.missed / scheduled if scheduled else 0.0,
                 "jitter_mean_s": self.jitter.mean_s(), "jitter_p99_s": p99, "jitter_max_s": self.jitter.max_ns * 1e-9}
 
@@ -253,7 +260,10 @@ class DriverCore:
         self._current_bound = ABSURD_FACTOR * servos.current_limit_a
         self._effort_bound = self._current_bound * self.k_t
         self.have_command = False
-        self.published_step = 0                  # realtime: step index of the newest published sample
+        self.sample_index = 0                    # schedule index k of the plant's state (stamp start + k T)
+        self.published_step = 0                  # realtime: schedule index of the newest published sample
+        self.max_catch_up = max(1, int(round(MAX_CATCH_UP_S * cfg.rate_hz)))
+        self.skipped_periods = 0                 # realtime: missed periods not simulated (after stalls)
         self.ahead = False                       # realtime: the period after it is already integrated
         self.accepted = 0
         self.timeouts = 0
@@ -266,8 +276,8 @@ class DriverCore:
 
     @property
     def stamp_ns(self) -> int:
-        """Sample time of the current state: start + k·T (ns)."""
-        return self.start_ns + self.plant.steps * self.period_ns
+        """Sample time of the current state: start + k·T (ns); lockstep: k = periods integrated."""
+        return self.start_ns + self.sample_index * self.period_ns
 
     @property
     def published_stamp_ns(self) -> int:
@@ -279,6 +289,7 @@ class DriverCore:
         """Integrate `periods` control periods with the goal currents in force (zero-order hold)."""
         for _ in range(periods):
             self.plant.step()
+        self.sample_index += periods
 
     def integrate_ahead(self) -> None:
         """Realtime: the newest published sample was answered; integrate the period after it now (the command
@@ -288,12 +299,18 @@ class DriverCore:
 
     def tick(self, due: int) -> bool:
         """Realtime: `due` (>= 1) periods have elapsed since the newest published sample. Integrates those not
-        integrated ahead (zero-order hold: the command in force), marks the state published. True when nothing
-        was integrated now (the state is the one `integrate_ahead` produced)."""
+        integrated ahead (zero-order hold: the command in force) up to `max_catch_up`, skips the rest (a stall:
+        counted in `skipped_periods`), marks the state of sample published_step + due published. True when
+        nothing was integrated now (the state is the one `integrate_ahead` produced)."""
         ready = self.ahead and due == 1
-        self.advance(due - int(self.ahead))
+        pending = due - int(self.ahead)
+        run = min(pending, self.max_catch_up)
+        self.advance(run)
+        if pending > run:
+            self.sample_index += pending - run
+            self.skipped_periods += pending - run
         self.ahead = False
-        self.published_step = self.plant.steps
+        self.published_step = self.sample_index
         return ready
 
     def on_timeout(self) -> bool:
@@ -383,6 +400,7 @@ class DriverCore:
 
     def driver_status(self) -> dict:
         return {"mode": self.config.mode, "motor_model": self.config.motor_model, "rate_hz": self.config.rate_hz,
-                "steps": self.plant.steps, "sim_time_s": self.plant.time_s, "accepted_commands": self.accepted,
+                "steps": self.plant.steps, "sim_time_s": self.plant.time_s, "skipped_periods": self.skipped_periods,
+                "accepted_commands": self.accepted,
                 "rejected_commands": int(sum(self.rejections.values())), "rejections": dict(self.rejections),
                 "command_timeouts": self.timeouts}

@@ -291,11 +291,11 @@ class RealtimeLoop(threading.Thread):
                 self.priority_status = f"{self.priority} (SCHED_FIFO; executor thread {max(1, self.priority - 1)})"
             except (OSError, AttributeError) as exc:
                 self.priority_status = f"{self.priority} refused ({exc}): normal scheduling"
-        sched, node, period = self.node.scheduler, self.node, self.node.core.period_ns
+        sched, node = self.node.scheduler, self.node
         spin, clock = self.spin_ns, time.monotonic_ns
         try:
             while not self._halt.is_set():
-                deadline = sched.start_ns + (sched.done + 1) * period
+                deadline = sched.next_deadline_ns
                 delay = deadline - spin - clock()
                 if delay > 0:
                     time.sleep(delay * 1e-9)

@@ -9,8 +9,10 @@ Behaviours (DESIGN §6, issue 3):
 - Goal Current: clamped to the Current Limit; with `quantize` also rounded to the 2.69 mA LSB as the
   firmware stores it, and present current / position / velocity reported at the servo's resolutions.
 - Torque Enable (addr 64): torque off -> no current, no torque.
-- Bus Watchdog (addr 98, 20 ms units, 0 = off): no accepted goal write within the window -> goal current 0,
-  the register reads -1 and goal writes are refused until re-armed (reboot or torque enable).
+- Bus Watchdog (addr 98, 20 ms units, 0 = off; the servo's factory default is 0): armed by the first accepted
+  goal write (so a controller that starts after the driver does not find it tripped), then no accepted goal
+  write within the window -> goal current 0, the register reads -1 and goal writes are refused until re-armed
+  (reboot or torque enable; either waits for a first write again).
 - Overload: goal current held at the Current Limit longer than `overload_time_s` -> Hardware Error Status
   bit 5; the Shutdown mask (default 52 = bits 2, 4, 5) turns the torque off until a reboot.
 - Motor models: `ideal` (torque = k_t · clamped goal current at once, seed 000's setting) and `dc_motor`
@@ -418,11 +420,13 @@ class ServoBank:
             self.present_current_a = np.zeros(self.shape)
             self.hardware_error = np.zeros(self.shape, dtype=np.uint8)
             self.watchdog_tripped = np.zeros(self.shape, dtype=bool)
+            self.watchdog_armed = np.zeros(self.shape, dtype=bool)
             self.since_goal_s = np.zeros(self.shape)
             self.at_limit_s = np.zeros(self.shape)
             return
         for arr, value in ((self.torque_enabled, True), (self.goal_current_a, 0.0), (self.present_current_a, 0.0),
-                           (self.hardware_error, 0), (self.watchdog_tripped, False), (self.since_goal_s, 0.0),
+                           (self.hardware_error, 0), (self.watchdog_tripped, False), (self.watchdog_armed, False),
+                           (self.since_goal_s, 0.0),
                            (self.at_limit_s, 0.0)):
             arr[sel] = value
 
@@ -440,6 +444,7 @@ class ServoBank:
             return False, f"hardware error latched on joint index {bad}: reboot first"
         rearmed = bool(np.any(self.watchdog_tripped))
         self.watchdog_tripped[...] = False
+        self.watchdog_armed[...] = False
         self.since_goal_s[...] = 0.0
         self.torque_enabled[...] = True
         return True, "torque enabled" + (", bus watchdog re-armed" if rearmed else "")
@@ -469,6 +474,7 @@ class ServoBank:
         self.goal_current_a = np.where(accepted, self.clamp_goal(np.where(accepted, goal, 0.0)),
                                        self.goal_current_a)
         self.since_goal_s = np.where(accepted, 0.0, self.since_goal_s)
+        self.watchdog_armed |= accepted
         return accepted
 
     # --------------------------------------------------------------------------------------------- time
@@ -501,8 +507,8 @@ class ServoBank:
     def tick(self, dt_s: float) -> None:
         """Firmware timers after a period of dt: Bus Watchdog and overload detection (shutdown)."""
         if self.bus_watchdog:
-            self.since_goal_s = self.since_goal_s + dt_s
-            trip = ~self.watchdog_tripped & (self.since_goal_s >= self.watchdog_window_s - _TIME_EPS)
+            self.since_goal_s = np.where(self.watchdog_armed, self.since_goal_s + dt_s, 0.0)
+            trip = self.watchdog_armed & ~self.watchdog_tripped & (self.since_goal_s >= self.watchdog_window_s - _TIME_EPS)
             if np.any(trip):
                 self.watchdog_tripped |= trip
                 self.goal_current_a = np.where(trip, 0.0, self.goal_current_a)

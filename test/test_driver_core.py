@@ -22,11 +22,30 @@ def test_period_scheduler_counts_missed_periods_and_jitter():
     assert stats["jitter_mean_s"] == pytest.approx(20e-6)
 
 
-def test_period_scheduler_caps_catch_up_after_a_long_stall():
-    s = PeriodScheduler(1_000_000, start_ns=0, max_catch_up=10)
-    assert s.due(1_000_000_000) == 10                  # a 1 s stall: 10 periods run, the rest dropped
-    assert s.stats()["dropped_periods"] == 990
-    assert s.due(1_001_000_000) == 1
+def test_period_scheduler_stays_on_the_wall_clock_after_a_long_stall():
+    """Issue 11: after a 1 s stall the next deadline is the next wall-clock period, not a backlog."""
+    s = PeriodScheduler(1_000_000, start_ns=0)
+    assert s.due(1_000_000_000 + 300_000) == 1000      # a 1 s stall: 1000 periods elapsed, 999 missed
+    assert s.stats()["missed_periods"] == 999
+    assert s.next_deadline_ns == 1_001_000_000
+    assert s.due(1_001_000_000 + 5_000) == 1
+
+
+@pytest.mark.parametrize("stall_s", [0.05, 0.3, 1.0])
+def test_realtime_state_after_a_stall_is_stamped_with_its_wall_clock_sample_time(stall_s):
+    """Issue 11: a stall of stall_s: the next published state is sample k = due (stamp start + k T), at most
+    MAX_CATCH_UP_S (20 periods at 1 kHz) integrated with the command in force, the rest skipped and counted."""
+    core = realtime_core()
+    core.tick(1)
+    due = int(round(stall_s * 1000))
+    core.tick(due)
+    assert core.published_step == core.sample_index == 1 + due
+    assert core.published_stamp_ns == 5_000 + (1 + due) * 1_000_000
+    assert core.step_index == 1 + min(due, 20)
+    assert core.skipped_periods == max(due - 20, 0)
+    assert core.driver_status()["skipped_periods"] == core.skipped_periods
+    out = core.command("current", NAMES, [0.1] * 4, core.published_stamp_ns)   # its answer is on time
+    assert out.answers and out.sample == 1 + due
 
 
 def lockstep_core(**kw):
@@ -178,7 +197,9 @@ def test_servo_status_reports_si_and_raw_units():
     assert status["torque_enable"] is True and status["bus_watchdog"] == 0 and status["hardware_errors"] == []
 
 
-def test_config_driver_yaml_holds_the_built_in_defaults():
+def test_config_driver_yaml_holds_the_built_in_defaults_and_enables_the_bus_watchdog():
+    """config/driver.yaml = DriverConfig's defaults, except the Bus Watchdog: 5 (100 ms) there, 0 (off, the
+    XM430's factory default) in the node (issue 11: a dead controller must not leave the current on)."""
     import yaml
     from omx_control.config import config_path
     p = yaml.safe_load(config_path("driver.yaml").read_text())["omx_driver"]["ros__parameters"]
@@ -188,8 +209,9 @@ def test_config_driver_yaml_holds_the_built_in_defaults():
     assert (p["robot"], p["payload"], p["motor_model"], p["torque_constant"]) == (d.robot, d.payload_kg,
                                                                                    d.motor_model, d.torque_constant)
     assert p["current_limit"] == pytest.approx(d.current_limit_a, abs=1e-5)
-    assert (p["bus_watchdog"], p["friction"], p["quantize"], p["overload_time"], p["servo_config"]) == (
-        d.bus_watchdog, d.friction, d.quantize, d.overload_time_s, d.servo_config)
+    assert (p["friction"], p["quantize"], p["overload_time"], p["servo_config"]) == (
+        d.friction, d.quantize, d.overload_time_s, d.servo_config)
+    assert p["bus_watchdog"] == 5 and d.bus_watchdog == 0
     assert p["initial_positions"] == [0.0] * 4 and p["joints"] == NAMES
 
 

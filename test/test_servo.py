@@ -119,9 +119,25 @@ def test_bus_watchdog_fed_by_goal_writes_does_not_trip():
     assert np.all(s.watchdog_register == 2)
 
 
+def test_bus_watchdog_arms_with_the_first_accepted_goal_write():
+    """Issue 11: a controller that starts after the driver does not find the watchdog tripped: without a goal
+    write the 100 ms window never elapses; from the first accepted write it trips 100 ms later."""
+    s = bank(bus_watchdog=5)
+    for _ in range(3000):                        # 3 s after start-up, no controller yet
+        s.tick(1e-3)
+    assert np.all(s.watchdog_register == 5)
+    assert s.write_goal_current(np.full(4, 0.5)).all()
+    ticks = 0
+    while not np.all(s.watchdog_register == -1):
+        s.tick(1e-3)
+        ticks += 1
+    assert ticks == 100 and s.goal_current_a == pytest.approx(np.zeros(4))
+
+
 def test_bus_watchdog_rearmed_by_torque_enable_and_by_reboot():
     for rearm in ("torque_enable", "reboot"):
         s = bank(bus_watchdog=1)
+        s.write_goal_current(np.full(4, 0.1))
         for _ in range(25):
             s.tick(1e-3)
         assert np.all(s.watchdog_register == -1)
@@ -129,6 +145,9 @@ def test_bus_watchdog_rearmed_by_torque_enable_and_by_reboot():
             assert s.set_torque_enable(True)[0]
         else:
             s.reboot()
+        assert np.all(s.watchdog_register == 1)
+        for _ in range(25):                      # re-armed: waits for a first write again
+            s.tick(1e-3)
         assert np.all(s.watchdog_register == 1)
         assert s.write_goal_current(np.full(4, 0.3)).all()
         assert s.motor_torque(1e-3, np.zeros(4)) == pytest.approx(np.full(4, 0.3 * 1.78))
