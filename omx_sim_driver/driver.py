@@ -62,10 +62,14 @@ class DriverConfig:
 
 
 AUTO_STEP_S = 0.25e-3
-#: Realtime: after a stall, at most this much simulated time (s) is integrated at once with the command in force
-#: (~1.5 ms of CPU at 1 kHz); the rest of the missed samples are skipped: the simulated arm does not move over
-#: them (its process was not running), and the next state is stamped with its wall-clock sample time.
+#: Realtime: after a stall, at most this much simulated time (s) is integrated at once with the command in force,
+#: and the node stops earlier when its wall-clock budget is spent (CATCH_UP_BUDGET_S); the rest of the missed
+#: samples are skipped: the simulated arm does not move over them (its process was not running), and the next
+#: state is stamped with its wall-clock sample time.
 MAX_CATCH_UP_S = 0.02
+#: Realtime: wall time (s) a tick may spend catching up missed periods before it publishes (each period costs
+#: ~0.08-0.25 ms at 1 kHz, 4 substeps, depending on the machine's load): bounds the age of the state it publishes.
+CATCH_UP_BUDGET_S = 1e-3
 
 
 def auto_substeps(rate_hz: float) -> int:
@@ -297,18 +301,21 @@ class DriverCore:
         self.advance()
         self.ahead = True
 
-    def tick(self, due: int) -> bool:
+    def tick(self, due: int, deadline_ns: int | None = None, clock=None) -> bool:
         """Realtime: `due` (>= 1) periods have elapsed since the newest published sample. Integrates those not
-        integrated ahead (zero-order hold: the command in force) up to `max_catch_up`, skips the rest (a stall:
-        counted in `skipped_periods`), marks the state of sample published_step + due published. True when
-        nothing was integrated now (the state is the one `integrate_ahead` produced)."""
+        integrated ahead (zero-order hold: the command in force), at most `max_catch_up` of them and, after the
+        first, only while clock() < deadline_ns (the node's catch-up budget in wall time); the rest are skipped
+        (a stall: counted in `skipped_periods`). Marks the state of sample published_step + due published. True
+        when nothing was integrated now (the state is the one `integrate_ahead` produced)."""
         ready = self.ahead and due == 1
         pending = due - int(self.ahead)
-        run = min(pending, self.max_catch_up)
-        self.advance(run)
-        if pending > run:
-            self.sample_index += pending - run
-            self.skipped_periods += pending - run
+        budget = min(pending, self.max_catch_up)
+        run = 0
+        while run < budget and (run == 0 or deadline_ns is None or clock() < deadline_ns):
+            self.plant.step()
+            run += 1
+        self.sample_index += pending
+        self.skipped_periods += pending - run
         self.ahead = False
         self.published_step = self.sample_index
         return ready

@@ -29,7 +29,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import SetBool, Trigger
 
-from .driver import MODES, XM430_CURRENT_LIMIT_A, AnswerLatency, DriverConfig, DriverCore, PeriodScheduler
+from .driver import (CATCH_UP_BUDGET_S, MODES, XM430_CURRENT_LIMIT_A, AnswerLatency, DriverConfig, DriverCore,
+                     PeriodScheduler)
 from .servo import MOTOR_MODELS
 
 
@@ -54,6 +55,7 @@ class DriverNode(Node):
         self.create_service(Trigger, "~/reset_statistics", self.on_reset_statistics)
         self.create_timer(1.0 / self.diagnostics_rate, self.publish_diagnostics, clock=steady)
         self.scheduler = None
+        self._catch_up_ns = int(CATCH_UP_BUDGET_S * 1e9)
         self.latency = AnswerLatency(self.core.period_ns)
         self._ready = None               # realtime: the next sample's bytes, serialized when integrated ahead
         self.loop = None
@@ -160,7 +162,7 @@ class DriverNode(Node):
         due = self.scheduler.due(now_ns)
         if due:
             with self.lock:
-                ready = self.core.tick(due)
+                ready = self.core.tick(due, now_ns + self._catch_up_ns, time.monotonic_ns)
                 self.publish_state(self._ready if ready else None)
                 self._ready = None
 

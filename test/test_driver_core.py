@@ -48,6 +48,19 @@ def test_realtime_state_after_a_stall_is_stamped_with_its_wall_clock_sample_time
     assert out.answers and out.sample == 1 + due
 
 
+def test_realtime_catch_up_stops_when_its_wall_clock_budget_is_spent():
+    """The node passes a deadline: after the first period, catching up stops once clock() reaches it (here a
+    fake clock that advances 0.3 ms per call), so the state goes out on time; the rest are skipped."""
+    core = realtime_core()
+    now = [0]
+
+    def clock():
+        now[0] += 300_000
+        return now[0]
+    core.tick(300, deadline_ns=1_000_000, clock=clock)
+    assert core.step_index == 4 and core.skipped_periods == 296 and core.published_step == 300
+
+
 def lockstep_core(**kw):
     return DriverCore(DriverConfig(mode="lockstep", **kw))
 

@@ -507,3 +507,59 @@ def test_realtime_priority_is_applied_or_reported_refused(driver):
     status = d["omx_driver: bus"]["realtime_priority"]
     assert status.startswith("10 (SCHED_FIFO") or "refused" in status, status
     assert bus.probe.wait_until(lambda: len(bus.unique()) >= 100, 5.0)      # and it keeps publishing
+
+
+# ------------------------------------------------------------------------------------- stalls (issue 11)
+@pytest.mark.parametrize("stall_s", [0.3, 1.0])
+def test_realtime_samples_return_to_the_wall_clock_after_the_driver_stalls(launch, stall_s):
+    """Issue 11: the driver process is stopped (SIGSTOP) for stall_s, then resumed. Within 10 ms of resuming an
+    outside subscriber again receives states at most 5 ms old (age = arrival − stamp, both wall clock), later
+    ones stay fresh, and the driver counts the missed periods (the skipped ones beyond its 20 ms catch-up too).
+    Before the fix the stamps stayed ~stall − 50 ms behind wall time for good."""
+    from conftest import Probe
+    proc = launch("omx_driver", *params(mode="realtime", rate=1000.0, diagnostics_rate=10.0))
+    probe = Probe("stall_probe", executor="events")
+    try:
+        arrivals = []                                    # (arrival ns, stamp ns), wall clock
+        probe.subscribe("joint_states", JointState, lambda m: arrivals.append((time.time_ns(), stamp_to_ns(m.header.stamp))))
+        diagnostics = probe.collect("diagnostics", DiagnosticArray)
+        assert probe.wait_until(lambda: len(arrivals) > 500, 60.0), proc.stderr
+        missed_before = _bus_value(diagnostics, "missed_periods", probe)
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(stall_s)
+        resumed = time.time_ns()
+        proc.send_signal(signal.SIGCONT)
+        assert probe.wait_until(lambda: arrivals[-1][0] > resumed + 600_000_000, 10.0)
+        after = np.array([a for a in list(arrivals) if a[0] >= resumed], dtype=np.int64)
+        age_ms = (after[:, 0] - after[:, 1]) * 1e-6
+        since_ms = (after[:, 0] - resumed) * 1e-6
+        first_fresh = since_ms[np.argmax(age_ms <= 5.0)] if (age_ms <= 5.0).any() else np.inf
+        print(f"stall {stall_s} s: first state after resuming {since_ms[0]:.2f} ms, age {age_ms[0]:.2f} ms; "
+              f"first <= 5 ms old at {first_fresh:.2f} ms; ages after 10 ms: p50 "
+              f"{np.median(age_ms[since_ms > 10]):.3f} ms, max {age_ms[since_ms > 10].max():.2f} ms")
+        assert first_fresh <= 10.0
+        later = age_ms[(since_ms > 10.0) & (since_ms < 600.0)]
+        assert later.size > 400 and np.median(later) < 1.0 and np.percentile(later, 99) <= 5.0
+        missed = _bus_value(diagnostics, "missed_periods", probe,
+                            lambda v: v >= missed_before + 0.9 * stall_s * 1000)
+        skipped = _bus_value(diagnostics, "skipped_periods", probe)
+        assert missed - missed_before >= 0.9 * stall_s * 1000
+        assert skipped >= 0.9 * stall_s * 1000 - 20
+    finally:
+        probe.close()
+    assert proc.stop() == 0
+
+
+def _bus_value(diagnostics, key, probe, condition=lambda v: True, timeout=10.0):
+    """The latest value of `key` in the driver's bus status (diagnostics collected by a probe), as a number,
+    once `condition(value)` holds."""
+    def value():
+        for array in reversed(list(diagnostics)):
+            for status in array.status:
+                if status.name.endswith(": bus"):
+                    values = {kv.key: kv.value for kv in status.values}
+                    if key in values:
+                        return float(values[key])
+        return None
+    assert probe.wait_until(lambda: value() is not None and condition(value()), timeout), (key, value())
+    return value()
