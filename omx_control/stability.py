@@ -56,7 +56,17 @@ of its modes an answer that arrives before the next period acts as d = 0; the co
 with d = 0.) For
 the ISE gains at 2 kHz, q = 0: ρ = 0.992 at d = 0 and 0.25, 1.005 at d = 0.5, 1.23 at d = 0.75
 (simulated: a 1e-4 rad perturbation decays / stays / grows to 1e-2 rad in 0.4 s); the controller's
-defaults at 1 kHz stay stable over the joint-limit box up to d ≈ 0.5 and not at d = 0.8.
+defaults stay stable over the joint-limit box at 1 kHz for any d < 1 and at 500 Hz up to d ≈ 0.39.
+
+Gains for every pose (the next pose is unknown): `workspace_inertia_bounds` gives each joint's
+smallest m_i over the joint limits, and `fallback_gains` scales a gain set per joint (same damping
+ratio, lower bandwidth) into the fraction JURY_FRACTION of the per-joint limits there, for a
+controller whose measured rate is too low for its gains. The per-joint figure ignores coupling:
+the velocity loop's eigenvalues are those of T M⁻¹ Kd, whose largest exceeds max_i kd_i T/m_i by up
+to κ = 2.26 on the OM-X (see JURY_FRACTION). The defaults (config/controller.yaml) are built the
+same way for T = 2 ms. Their ρ stays near 1 (0.997): joint 1 drives 112× more inertia stretched out
+than folded, and kd_1 < 2 m_min,1/T leaves it a slow mode there, ρ >= √(1 − kd_1 T/m_max,1); the
+margin is in the period (stable up to 1.27× longer), not in ρ.
 
 Units: q rad, kp N·m/rad, kd N·m·s/rad, period s, inertia kg·m².
 """
@@ -70,11 +80,74 @@ from scipy.linalg import expm
 GRAVITY_FEEDBACK_LAWS = frozenset({"pdgc", "pd_feedforward"})
 """Laws whose G(θ) term is evaluated at the measured pose (so it feeds back ∂G/∂θ)."""
 
+JURY_FRACTION = 0.35
+"""Fraction of the per-joint Jury limits that fallback gains (and the controller's defaults) keep
+to: kd T/m_min <= 2·0.35 = 0.7 and kp T <= 2·0.35·kd = 0.7 kd. Well below 1 because the joints are
+coupled: with every joint at kd_i T/m_min_i = 2f, the velocity loop's largest eigenvalue
+λ_max(T M⁻¹ Kd) reaches 2f·κ, κ = max_q λ_max(diag(m_min)^½ M⁻¹(q) diag(m_min)^½) = 2.26 for the
+OM-X (joints 2–4 folded, q3 ≈ −1.4). So f < 0.44 is needed; with every joint at the bound the
+full loop on a 17-point-a-joint grid of the limits stays stable up to a 1.01× (f = 0.44),
+1.11× (0.40) and 1.27× (0.35) longer period."""
+
 
 def effective_inertia(robot, q):
     """1 / (M⁻¹(q))_ii: the inertia joint i drives with the other joints free, (..., n) kg·m²."""
     mass = np.asarray(robot.mass_matrix(q))
     return 1.0 / np.diagonal(np.linalg.inv(mass), axis1=-2, axis2=-1)
+
+
+def _box_grid(lower, upper, points):
+    """All combinations of `points` values per axis over [lower, upper], (points**k, k)."""
+    axes = [np.linspace(lo, hi, points) for lo, hi in zip(lower, upper)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(axes))
+
+
+def workspace_inertia_bounds(robot, points=9, refine=6):
+    """Smallest and largest effective inertia each joint drives over the joint limits, (m_min (n,),
+    m_max (n,)) kg·m².
+
+    m_i(q) = 1/(M⁻¹(q))_ii on a grid of `points` values per joint between robot.lower and
+    robot.upper, then `refine` rounds of a 5-per-axis local grid (half the spacing each round)
+    around the 3 best grid poses of each joint's minimum and maximum. The grid alone misses the
+    extremes, which lie between its points: with 9 points the OM-X's joint-1 minimum comes out at
+    3.92e-4 kg·m² where it is 2.40e-4 (q ≈ (0, −0.13, −1.5, 0.21): the arm folded onto the base
+    axis), and kd sized to 3.92e-4 would be 1.6× too large there. Refined: m_min = (2.40e-4,
+    2.204e-3, 3.92e-4, 1.222e-4), m_max = (2.694e-2, 7.564e-3, 4.533e-3, 4.66e-4), within 0.4 % of
+    a local optimiser; ~25 ms at start-up (7 batched mass-matrix evaluations, 19 000 poses).
+    M does not depend on the first joint of a serial chain (turning the whole arm about its axis
+    changes no kinetic energy), so that joint is held at 0 unless the robot maps its coordinates
+    onto the chain (`chain_map`).
+    """
+    lower = np.asarray(robot.lower, dtype=float)
+    upper = np.asarray(robot.upper, dtype=float)
+    n = lower.size
+    free = np.arange(1 if getattr(robot, "chain_map", None) is None else 0, n)
+    lo, hi = lower[free], upper[free]
+
+    def inertia(x):                      # x (N, len(free)) -> m_eff (N, n)
+        q = np.zeros((x.shape[0], n))
+        q[:, free] = x
+        return effective_inertia(robot, q)
+
+    poses = _box_grid(lo, hi, points)
+    m = inertia(poses)
+    m_min, m_max = m.min(axis=0), m.max(axis=0)
+    if refine and free.size:
+        # (joint, sign, pose): sign +1 looks for the joint's minimum, −1 for its maximum
+        seeds = [(i, sign, poses[k]) for i in range(n) for sign in (1.0, -1.0)
+                 for k in np.argsort(sign * m[:, i])[:3]]
+        local = _box_grid(-np.ones(free.size), np.ones(free.size), 5)
+        half = (hi - lo) / (points - 1)
+        for _ in range(refine):
+            centre = np.array([pose for _, _, pose in seeds])
+            trial = np.clip(centre[:, None, :] + local * half, lo, hi)      # (S, 5**k, k)
+            mt = inertia(trial.reshape(-1, free.size)).reshape(len(seeds), len(local), n)
+            m_min = np.minimum(m_min, mt.min(axis=(0, 1)))
+            m_max = np.maximum(m_max, mt.max(axis=(0, 1)))
+            seeds = [(i, sign, trial[s, np.argmin(sign * mt[s, :, i])])
+                     for s, (i, sign, _) in enumerate(seeds)]
+            half = half / 2.0
+    return m_min, m_max
 
 
 def joint_spectral_radius(inertia, kp, kd, period):
@@ -103,47 +176,56 @@ def joint_bound_satisfied(inertia, kp, kd, period):
 
 
 def _zoh(a_c, b_c, tau):
-    """(e^{A τ}, ∫₀^τ e^{A s} ds B) by one block exponential."""
-    m, k = b_c.shape
-    block = np.zeros((m + k, m + k))
-    block[:m, :m] = a_c
-    block[:m, m:] = b_c
+    """(e^{A τ}, ∫₀^τ e^{A s} ds B) by one block exponential; a_c (..., m, m), b_c (..., m, k)."""
+    m, k = b_c.shape[-2:]
+    block = np.zeros(a_c.shape[:-2] + (m + k, m + k))
+    block[..., :m, :m] = a_c
+    block[..., :m, m:] = b_c
     e = expm(block * tau)
-    return e[:m, :m], e[:m, m:]
+    return e[..., :m, :m], e[..., :m, m:]
 
 
 def loop_spectral_radius(robot, q, kp, kd, period, law="pdgc", delay=0.0):
-    """Spectral radius of the exact ZOH discretisation of the closed loop linearised at pose q (n,).
+    """Spectral radius of the exact ZOH discretisation of the closed loop linearised at pose q.
 
-    See the module docstring for the model. kp, kd (n,), period s. `delay` (fraction of the
-    period, 0 <= delay < 1): the command computed from sample k takes effect `delay`·T after it
-    (the previous command holds until then), e.g. a realtime driver whose answers arrive
-    0.4 ms into a 1 ms period; 0 is the lockstep driver. Costs one or three 3n×3n expm.
+    See the module docstring for the model. q (n,) -> float, or a batch of poses (..., n) -> (...)
+    array (batched expm: ~40 µs a pose, ~80 µs with a delay, against 0.2–0.3 ms one at a time);
+    kp, kd (n,), period s. `delay`
+    (fraction of the period, 0 <= delay < 1): the command computed from sample k takes effect
+    `delay`·T after it (the previous command holds until then), e.g. a realtime driver whose
+    answers arrive 0.4 ms into a 1 ms period; 0 is the lockstep driver. Costs one or two
+    3n×3n expm a pose.
     """
     if not 0.0 <= delay < 1.0:
         raise ValueError(f"delay must be a fraction of the period in [0, 1), got {delay}")
     q = np.asarray(q, dtype=float)
     n = q.shape[-1]
-    mass_inv = np.linalg.inv(np.asarray(robot.mass_matrix(q)))
-    dgravity = np.asarray(robot.gravity_jacobian(q))
-    a_c = np.zeros((2 * n, 2 * n))
-    a_c[:n, n:] = np.eye(n)
-    a_c[n:, :n] = -mass_inv @ dgravity
-    b_c = np.zeros((2 * n, n))
-    b_c[n:] = mass_inv
-    stiffness = np.diag(np.asarray(kp, dtype=float))
+    poses = q.reshape(-1, n)
+    count = poses.shape[0]
+    mass_inv = np.linalg.inv(np.asarray(robot.mass_matrix(poses)).reshape(count, n, n))
+    dgravity = np.asarray(robot.gravity_jacobian(poses)).reshape(count, n, n)
+    a_c = np.zeros((count, 2 * n, 2 * n))
+    a_c[:, :n, n:] = np.eye(n)
+    a_c[:, n:, :n] = -mass_inv @ dgravity
+    b_c = np.zeros((count, 2 * n, n))
+    b_c[:, n:] = mass_inv
+    stiffness = np.broadcast_to(np.diag(np.asarray(kp, dtype=float)), (count, n, n))
     if law in GRAVITY_FEEDBACK_LAWS:
         stiffness = stiffness - dgravity
-    gain = np.hstack([stiffness, np.diag(np.asarray(kd, dtype=float))])
+    damping = np.broadcast_to(np.diag(np.asarray(kd, dtype=float)), (count, n, n))
+    gain = np.concatenate([stiffness, damping], axis=-1)
     if delay == 0.0:
         a_d, b_d = _zoh(a_c, b_c, period)
-        return float(np.abs(np.linalg.eigvals(a_d - b_d @ gain)).max())
-    # state (x_k, u_{k-1}): u_{k-1} holds for delay·T, then u_k = −K x_k for the rest
-    a_1, b_1 = _zoh(a_c, b_c, delay * period)
-    a_2, b_2 = _zoh(a_c, b_c, (1.0 - delay) * period)
-    top = np.hstack([a_2 @ a_1 - b_2 @ gain, a_2 @ b_1])
-    bottom = np.hstack([-gain, np.zeros((n, n))])
-    return float(np.abs(np.linalg.eigvals(np.vstack([top, bottom]))).max())
+        loop = a_d - b_d @ gain
+    else:
+        # state (x_k, u_{k-1}): u_{k-1} holds for delay·T, then u_k = −K x_k for the rest
+        a_1, b_1 = _zoh(a_c, b_c, delay * period)
+        a_2, b_2 = _zoh(a_c, b_c, (1.0 - delay) * period)
+        top = np.concatenate([a_2 @ a_1 - b_2 @ gain, a_2 @ b_1], axis=-1)
+        bottom = np.concatenate([-gain, np.zeros((count, n, n))], axis=-1)
+        loop = np.concatenate([top, bottom], axis=-2)
+    radius = np.abs(np.linalg.eigvals(loop)).max(axis=-1)
+    return float(radius[0]) if q.ndim == 1 else radius.reshape(q.shape[:-1])
 
 
 @dataclass(frozen=True)
@@ -201,3 +283,38 @@ def max_stable_period(robot, q, kp, kd, law="pdgc", period_max=0.02, tolerance=1
         else:
             hi = mid
     return lo
+
+
+def fallback_gains(kp, kd, rate_hz, inertia_min, fraction=JURY_FRACTION):
+    """Gains (kp', kd') (n,) for a controller whose sample rate rate_hz (Hz) is too low for kp, kd.
+
+    Per joint the bandwidth is scaled down at the same damping ratio: kd' = s kd, kp' = s² kp
+    (ζ = kd / 2√(kp m) is unchanged, ω_n = √(kp/m) drops by s), with the largest s in (0, 1] that
+    keeps both per-joint Jury inequalities at `fraction` of their limits at T = 1/rate_hz:
+
+        kd' T / m_min <= 2·fraction   ⇔  s <= 2·fraction·m_min / (kd T)
+        kp' T <= 2·fraction·kd'       ⇔  s <= 2·fraction·kd / (kp T)
+
+    (default JURY_FRACTION = 0.35: kd' T/m_min <= 0.7 against the limit 2, kp' T <= 0.7 kd'
+    against 2 kd; the margin covers the coupling the per-joint figure ignores, see the constant).
+    Joints that already satisfy both keep their gains (s = 1). inertia_min (n,) kg·m²: the
+    smallest effective inertia of each joint where the arm may go (`workspace_inertia_bounds`),
+    so that the result holds at every pose, not only the current one. kp N·m/rad (>= 0), kd
+    N·m·s/rad (> 0). Stability is for commands acting within their period (delay 0); a few numpy
+    operations (~30 µs), no model call.
+    """
+    kp = np.asarray(kp, dtype=float)
+    kd = np.asarray(kd, dtype=float)
+    inertia_min = np.asarray(inertia_min, dtype=float)
+    if not (np.isfinite(rate_hz) and rate_hz > 0.0):
+        raise ValueError(f"rate must be > 0 Hz, got {rate_hz!r}")
+    if not 0.0 < fraction < 1.0:
+        raise ValueError(f"fraction of the Jury limits must be in (0, 1), got {fraction!r}")
+    if np.any(kd <= 0.0) or np.any(kp < 0.0) or np.any(inertia_min <= 0.0):
+        raise ValueError("fallback gains need kd > 0, kp >= 0 and inertia_min > 0")
+    period = 1.0 / float(rate_hz)
+    damping_limit = 2.0 * fraction * inertia_min / (kd * period)
+    with np.errstate(divide="ignore"):
+        stiffness_limit = np.where(kp > 0.0, 2.0 * fraction * kd / (kp * period), np.inf)
+    scale = np.minimum(1.0, np.minimum(damping_limit, stiffness_limit))
+    return scale * scale * kp, scale * kd

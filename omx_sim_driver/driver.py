@@ -171,8 +171,8 @@ class AnswerLatency:
     `answered(k, latency_ns)` for a valid command stamped with sample k; only the first answer of a sample
     counts (the last `window` samples are remembered for that). `stats(published)`: latency p50 / p99 /
     p99.9 / max (s) since start (or the last reset), answers later than one period (the sample after it was
-    already due), and the fraction of published samples (all but the newest, which may still be in flight)
-    without an answer.
+    already due), the fraction of published samples (all but the newest, which may still be in flight)
+    without an answer, and the latency of the very first answer since start (a controller's start-up).
     """
 
     def __init__(self, period_ns: int, window: int = 4096):
@@ -181,6 +181,7 @@ class AnswerLatency:
         self._sample = np.full(int(window), -1, dtype=np.int64)   # which sample each slot last counted
         self.answers = 0
         self.late = 0
+        self.first_ns = None                         # latency of the first answer since start (kept on reset)
 
     def reset_statistics(self) -> None:
         """Count from now on."""
@@ -192,6 +193,8 @@ class AnswerLatency:
         if self._sample[slot] == k:
             return                                   # a second answer to the same sample
         self._sample[slot] = k
+        if self.first_ns is None:
+            self.first_ns = int(latency_ns)
         self.latency.add(latency_ns)
         self.answers += 1
         self.late += latency_ns > self.period_ns
@@ -203,7 +206,8 @@ class AnswerLatency:
         return {"answered_samples": self.answers, "late_answers": self.late,
                 "unanswered_fraction": max(0.0, 1.0 - self.answers / pending) if pending else 0.0,
                 "answer_latency_p50_s": p50, "answer_latency_p99_s": p99, "answer_latency_p999_s": p999,
-                "answer_latency_max_s": self.latency.max_ns * 1e-9}
+                "answer_latency_max_s": self.latency.max_ns * 1e-9,
+                "first_answer_latency_s": None if self.first_ns is None else self.first_ns * 1e-9}
 
 
 @dataclass

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import REPO, Probe, Proc, set_parameters_request
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import JointState
@@ -56,6 +57,7 @@ class ControllerProbe(Probe):
         self.received = {topic: self.collect(f"{ns}/{topic}", JointState, 1000)
                          for topic in ("goal_current", "goal_effort", "reference")}
         self.set_client = node.create_client(SetParameters, f"{ns}/pdgc_controller/set_parameters")
+        self.diagnostics = self.collect(f"{ns}/diagnostics", DiagnosticArray, 100)
 
     def spin(self, seconds):
         import time
@@ -122,22 +124,43 @@ def controller(tmp_path_factory, probe):
     assert proc.stop() == 0, proc.stderr
 
 
-def test_every_state_is_answered_once_with_its_stamp(probe, controller):
-    """DESIGN §4: one goal_current per joint_states sample, header.stamp copied."""
+def test_each_state_is_answered_once_with_its_stamp_or_skipped_for_a_newer_one(probe, controller):
+    """DESIGN §4 with issue 11: one goal_current and one reference per answered joint_states sample,
+    header.stamp copied; a sample that found a newer one waiting is skipped (an obsolete state: answering it
+    would only delay the loop) and counted in the controller's diagnostics; the newest is always answered."""
     probe.spin(0.1)
     probe.clear()
+    before = loop_values(probe, lambda v: True)
     base = probe.now_ns()
     stamps = [base + k * 250_000 for k in range(40)]
     for stamp in stamps:
         probe.publish_state(np.zeros(4), stamp_ns=stamp)
         probe.spin(0.002)
-    assert probe.wait_until(lambda: len(probe.received["goal_current"]) >= 40, 5.0)
+    assert probe.wait_until(lambda: probe.answer("goal_current", stamps[-1]) is not None
+                            and probe.answer("reference", stamps[-1]) is not None, 5.0)
     probe.spin(0.1)
     answered = [stamp_to_ns(m.header.stamp) for m in probe.received["goal_current"]]
-    assert sorted(answered) == stamps
+    assert answered == sorted(set(answered)) and set(answered) <= set(stamps)   # once each, in order
+    assert len(answered) >= 20                                # 2 ms apart: most find no newer one waiting
     refs = [stamp_to_ns(m.header.stamp) for m in probe.received["reference"]]
-    assert sorted(refs) == stamps
+    assert refs == answered
     assert list(probe.received["goal_current"][0].name) == NAMES
+    after = loop_values(probe, lambda v: int(v["answered_states"]) >= int(before["answered_states"]) + len(answered))
+    assert int(after["answered_states"]) - int(before["answered_states"]) == len(answered)
+    assert int(after["skipped_states"]) - int(before["skipped_states"]) == len(stamps) - len(answered)
+
+
+def loop_values(probe, condition, timeout=5.0):
+    """The controller's latest diagnostics status "pdgc_controller: loop" as {key: value}, once `condition`
+    holds for it (it is published at 1 Hz)."""
+    def latest():
+        for array in reversed(list(probe.diagnostics)):
+            for status in array.status:
+                if status.name.endswith(": loop"):
+                    return {kv.key: kv.value for kv in status.values} | {"_message": status.message}
+        return None
+    assert probe.wait_until(lambda: latest() is not None and condition(latest()), timeout), latest()
+    return latest()
 
 
 def test_before_any_goal_the_first_measured_position_is_held(probe, controller):

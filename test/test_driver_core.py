@@ -166,8 +166,10 @@ def test_answer_latency_counts_first_answers_late_ones_and_unanswered_samples():
     assert stats["unanswered_fraction"] == pytest.approx(0.10)
     assert stats["answer_latency_p50_s"] == pytest.approx(400e-6, abs=2e-6)
     assert stats["answer_latency_max_s"] == pytest.approx(1.5e-3)
+    assert stats["first_answer_latency_s"] == pytest.approx(400e-6)
     lat.reset_statistics()
     assert lat.stats(published=1)["answered_samples"] == 0
+    assert lat.stats(published=1)["first_answer_latency_s"] == pytest.approx(400e-6)   # since start
 
 
 def test_period_scheduler_reset_statistics_keeps_the_schedule():

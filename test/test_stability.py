@@ -4,10 +4,14 @@ Seed 000 Table III gains were tuned in continuous time. Sampled with a zero-orde
 the loop is unstable where the check says so: verified here by simulating the OM-X model (RK4
 substeps, torque held over each period, pdgc, |u| <= 4 N·m) from a 1e-4 rad perturbation of a pose.
 """
+import time
+
 import numpy as np
 import pytest
+import yaml
 
 from omx_control import stability
+from omx_control.config import config_path
 from omx_control.laws import pdgc, saturate
 from omx_control.model import load_robot
 
@@ -19,6 +23,7 @@ TABLE3 = {
     "itse": ([23.6809, 32.4686, 19.8735, 20.0180], [1.0937, 1.2104, 1.1949, 0.2419]),
     "ptl": ([20.6809, 20.4686, 15.2202, 8.2685], [1.0937, 2.4688, 1.8000, 0.9280]),
     "itae": ([34.1013, 35.8940, 15.7779, 31.5020], [1.1599, 1.7048, 0.6879, 0.0926]),
+    "iae": ([17.9184, 25.3079, 23.5159, 17.3861], [0.6200, 1.5364, 1.3586, 0.1550]),  # paper_iae.yaml
 }
 
 
@@ -136,3 +141,146 @@ def test_late_commands_shrink_the_margin_as_the_delay_model_predicts():
     assert "0.75 period late" in late.message()
     assert simulated_drift(kp, kd, 2000, Q_START) < 1e-5
     assert simulated_drift(kp, kd, 2000, Q_START, late_substeps=3) > 1e-3
+
+
+# ------------------------------------------------------------ defaults at 500 Hz, fallback gains
+def joint_limit_grid(points):
+    """q1 = 0 (M and G do not depend on it) and `points` values of q2..q4 each over the joint
+    limits, (points**3, 4) rad."""
+    axes = [np.linspace(ROBOT.lower[i], ROBOT.upper[i], points) for i in range(1, 4)]
+    rest = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    return np.hstack([np.zeros((len(rest), 1)), rest])
+
+
+GRID = np.vstack([joint_limit_grid(9), Q_START, Q_GOAL])      # 731 poses
+WORST_POSE = np.array([0.0, 1.5, -1.5, 0.135])                # grid pose of the defaults' largest ρ
+PERIOD_MARGIN = 1.25                  # the defaults must stay stable with the period this much longer
+PREVIOUS_DEFAULTS = ([34.1013, 35.8940, 15.7779, 31.5020], [0.5800, 0.8524, 0.3440, 0.0463])
+M_MIN, M_MAX = stability.workspace_inertia_bounds(ROBOT)
+
+
+def controller_defaults():
+    """kp, kd (n,) of config/controller.yaml (read as YAML: the node module imports rclpy)."""
+    with open(config_path("controller.yaml")) as stream:
+        params = yaml.safe_load(stream)["pdgc_controller"]["ros__parameters"]
+    return np.array(params["kp"], dtype=float), np.array(params["kd"], dtype=float)
+
+
+def test_batched_loop_spectral_radius_equals_the_per_pose_one():
+    """loop_spectral_radius on a (2, 3, n) batch of poses returns (2, 3), equal to the one-pose
+    calls within 1e-12, for delay 0 and 0.5."""
+    kp, kd = gains("itae")
+    poses = GRID[::97][:6].reshape(2, 3, 4)
+    for delay in (0.0, 0.5):
+        batch = stability.loop_spectral_radius(ROBOT, poses, kp, kd, 1e-3, delay=delay)
+        single = [[stability.loop_spectral_radius(ROBOT, q, kp, kd, 1e-3, delay=delay) for q in row]
+                  for row in poses]
+        assert batch.shape == (2, 3)
+        np.testing.assert_allclose(batch, single, rtol=0, atol=1e-12)
+
+
+def test_workspace_inertia_bounds_find_the_extremes_between_grid_points_quickly():
+    """Refined bounds: m_min = (2.40e-4, 2.204e-3, 3.923e-4, 1.222e-4), m_max = (2.694e-2, 7.564e-3,
+    4.533e-3, 4.66e-4) kg·m² within 0.5 %; m_min at most 0.5 % above (and m_max at most 0.5 % below)
+    a 33-point-a-joint grid; the 9-point grid alone puts joint 1's minimum at 3.92e-4 (1.6× too
+    high); one call takes < 0.1 s (fastest of 3; ~25 ms)."""
+    np.testing.assert_allclose(M_MIN, [2.40e-4, 2.204e-3, 3.923e-4, 1.222e-4], rtol=5e-3)
+    np.testing.assert_allclose(M_MAX, [2.694e-2, 7.564e-3, 4.533e-3, 4.66e-4], rtol=5e-3)
+    dense = stability.effective_inertia(ROBOT, joint_limit_grid(33))
+    assert np.all(M_MIN <= 1.005 * dense.min(axis=0))
+    assert np.all(M_MAX >= 0.995 * dense.max(axis=0))
+    grid_only = stability.workspace_inertia_bounds(ROBOT, refine=0)[0]
+    assert grid_only[0] == pytest.approx(3.92e-4, rel=5e-3)
+    durations = []
+    for _ in range(3):
+        start = time.perf_counter()
+        stability.workspace_inertia_bounds(ROBOT)
+        durations.append(time.perf_counter() - start)
+    assert min(durations) < 0.1
+
+
+def test_jury_fraction_leaves_room_for_the_joint_coupling():
+    """κ = max_q λ_max(diag(m_min)^½ M⁻¹ diag(m_min)^½) over a 17-point grid = 2.24 ± 0.02: with
+    every joint at kd T/m_min = 2·JURY_FRACTION the velocity loop's eigenvalue 2·0.35·κ = 1.57
+    stays below 2/1.25 (stable with the period 25 % longer)."""
+    mass_inv = np.linalg.inv(ROBOT.mass_matrix(joint_limit_grid(17)))
+    root = np.sqrt(M_MIN)
+    kappa = np.linalg.eigvalsh(root[:, None] * mass_inv * root[None, :])[:, -1].max()
+    assert kappa == pytest.approx(2.24, abs=0.02)
+    assert 2.0 * stability.JURY_FRACTION * kappa < 2.0 / PERIOD_MARGIN
+
+
+@pytest.mark.parametrize("period, delay, rho_max", [
+    (2e-3, 0.0, 0.9969), (2e-3, 0.25, 0.9969), (1e-3, 0.5, 0.9985),
+])
+def test_defaults_are_stable_at_every_grid_pose_at_500hz_and_with_late_commands(period, delay,
+                                                                                rho_max):
+    """config/controller.yaml on 9³ poses of q2..q4 over the joint limits plus q = 0 and the π/4
+    goal: max ρ = 0.9969 ± 0.0003 at T = 2 ms (delay 0 and 0.25 T), 0.9985 ± 0.0003 at T = 1 ms
+    (delay 0.5 T), and still < 1 with the period 1.25× longer (the margin: ρ itself cannot drop
+    lower, joint 1 keeps a slow mode where it drives 112 m_min, ρ >= √(1 − kd1 T/m_max1)); the
+    defaults sit inside the per-joint bounds fallback_gains keeps at 500 Hz."""
+    kp, kd = controller_defaults()
+    radius = stability.loop_spectral_radius(ROBOT, GRID, kp, kd, period, delay=delay)
+    assert radius.max() == pytest.approx(rho_max, abs=3e-4)
+    assert radius.max() < 1.0
+    assert np.sqrt(1.0 - kd[0] * period / M_MAX[0]) == pytest.approx(radius.max(), abs=2e-4)
+    stretched = stability.loop_spectral_radius(ROBOT, GRID, kp, kd, PERIOD_MARGIN * period,
+                                               delay=delay)
+    assert stretched.max() < 1.0
+    assert np.all(kd * 2e-3 / M_MIN <= 2.0 * stability.JURY_FRACTION)
+    assert np.all(kp * 2e-3 <= 2.0 * stability.JURY_FRACTION * kd)
+
+
+@pytest.mark.parametrize("q_hold", [WORST_POSE, Q_START], ids=["worst_grid_pose", "q0"])
+def test_defaults_hold_a_pose_at_500hz(q_hold):
+    """Simulated at 500 Hz (RK4, ZOH, pdgc, |u| <= 4 N·m), a 1e-4 rad perturbation of the defaults
+    decays below 4e-5 rad within 0.4 s, at q = 0 and at the grid pose closest to instability
+    (largest ρ at the 1.25× longer period, q = (0, 1.5, −1.5, 0.135)); the previous defaults
+    grow there past 1e-2 rad."""
+    kp, kd = controller_defaults()
+    stretched = stability.loop_spectral_radius(ROBOT, GRID, kp, kd, PERIOD_MARGIN * 2e-3)
+    np.testing.assert_allclose(GRID[np.argmax(stretched)], WORST_POSE, atol=1e-3)
+    assert simulated_drift(kp, kd, 500, q_hold) < 4e-5
+    if q_hold is WORST_POSE:
+        assert simulated_drift(*map(np.array, PREVIOUS_DEFAULTS), 500, q_hold) > 1e-2
+
+
+@pytest.mark.parametrize("rate", [500.0, 250.0, 100.0])
+@pytest.mark.parametrize("name", ["defaults", "ise", "itse", "ptl", "itae", "iae"])
+def test_fallback_gains_are_stable_at_every_grid_pose(name, rate):
+    """fallback_gains(kp, kd, rate, m_min) for the defaults and seed 000's Table III sets: full-loop
+    ρ < 1 at all 731 grid poses (delay 0); kd' = s kd, kp' = s² kp with 0 < s <= 1 per joint (the
+    damping ratio kd/√kp kept to 1e-12), kd' T/m_min <= 0.7 and kp' T <= 0.7 kd'; a set already
+    stable on the grid (the defaults at 500 Hz) comes back unchanged."""
+    kp, kd = controller_defaults() if name == "defaults" else gains(name)
+    period = 1.0 / rate
+    kp_f, kd_f = stability.fallback_gains(kp, kd, rate, M_MIN)
+    assert stability.loop_spectral_radius(ROBOT, GRID, kp_f, kd_f, period).max() < 1.0
+    scale = kd_f / kd
+    assert np.all((scale > 0.0) & (scale <= 1.0))
+    np.testing.assert_allclose(kp_f, scale ** 2 * kp, rtol=1e-12)
+    np.testing.assert_allclose(kd_f / np.sqrt(kp_f), kd / np.sqrt(kp), rtol=1e-12)
+    assert np.all(kd_f * period / M_MIN <= 2.0 * stability.JURY_FRACTION * (1 + 1e-12))
+    assert np.all(kp_f * period <= 2.0 * stability.JURY_FRACTION * kd_f * (1 + 1e-12))
+    already_stable = bool(stability.loop_spectral_radius(ROBOT, GRID, kp, kd, period).max() < 1.0)
+    assert already_stable is (name == "defaults" and rate == 500.0)
+    if already_stable:
+        np.testing.assert_array_equal(kp_f, kp)
+        np.testing.assert_array_equal(kd_f, kd)
+
+
+def test_fallback_gains_scale_only_the_joints_outside_the_bounds_and_reject_bad_input():
+    """The ITAE set at 4 kHz: joints 2-4 (kd T/m_min = 0.19, 0.44, 0.19 <= 0.7, kp T/kd <= 0.09)
+    keep their gains exactly; joint 1 (kd1 T/m_min = 1.21) is scaled to kd1' T/m_min = 0.7 (1e-12).
+    rate <= 0, kd <= 0 or m_min <= 0 raise ValueError."""
+    kp, kd = gains("itae")
+    kp_f, kd_f = stability.fallback_gains(kp, kd, 4000.0, M_MIN)
+    np.testing.assert_array_equal(kp_f[1:], kp[1:])
+    np.testing.assert_array_equal(kd_f[1:], kd[1:])
+    assert kd[0] / 4000.0 / M_MIN[0] == pytest.approx(1.21, abs=0.01)
+    assert kd_f[0] / 4000.0 / M_MIN[0] == pytest.approx(2.0 * stability.JURY_FRACTION, rel=1e-12)
+    for bad in (dict(rate_hz=0.0), dict(kd=np.zeros(4)), dict(inertia_min=-M_MIN)):
+        args = dict(kp=kp, kd=kd, rate_hz=500.0, inertia_min=M_MIN) | bad
+        with pytest.raises(ValueError):
+            stability.fallback_gains(**args)

@@ -98,9 +98,106 @@ def test_without_a_verified_codec_the_nodes_fall_back_to_ordinary_messages(probe
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (3, 4)
     got = []
     sub = runtime.subscribe_joint_states(probe.node, "wire_fallback", got.append, runtime.COMMAND_QOS, names)
-    assert not sub.raw
+    assert sub.wire is None and sub.subscription.raw        # bytes, read by rclpy's reader
     assert probe.wait_for_subscribers(pub.publisher, timeout=10.0)
     pub.publish(3, 4, np.array([1.5, -2.5]))
     assert probe.wait_until(lambda: got, 5.0)
     assert got[0].name == names and got[0].stamp_ns == 3_000_000_004 and np.array_equal(got[0].effort, [1.5, -2.5])
     assert got[0].position.size == 0
+
+
+# ------------------------------------------------------------------------- bad input costs nothing (issue 11)
+def _oversized_cases():
+    many = message([f"j{i}" for i in range(1000)], position=np.zeros(1000))
+    long_name = message(["x" * 5000] + NAMES[1:], position=np.zeros(4))
+    long_frame = message(NAMES, frame_id="f" * 5000, position=np.zeros(4))
+    huge_count = bytearray(serialize_message(message(NAMES, position=np.zeros(4))))
+    huge_count[20:24] = (2**31 - 1).to_bytes(4, "little")                 # the names count
+    return {"1000 joints": serialize_message(many), "5000-character name": serialize_message(long_name),
+            "5000-character frame_id": serialize_message(long_frame), "huge names count": bytes(huge_count),
+            "65 joints": serialize_message(message([f"j{i}" for i in range(65)], position=np.zeros(65)))}
+
+
+@pytest.mark.parametrize("case", sorted(_oversized_cases()))
+def test_messages_beyond_the_wire_limits_are_refused_before_they_are_parsed(case):
+    """Issue 11: more than MAX_JOINTS (64) joints, a name or frame_id over MAX_NAME_BYTES (256), or a sequence
+    count past the limit: WireError naming the limit, at a cost that does not grow with the message (the
+    parse stops at the first count or length beyond the limits)."""
+    import time as _time
+    from omx_control.nodes.wire import MAX_MESSAGE_BYTES
+    data = _oversized_cases()[case]
+    with pytest.raises(WireError, match="at most"):
+        JointStateWire(NAMES).decode(data)
+    start = _time.perf_counter()
+    for _ in range(200):
+        with pytest.raises(WireError):
+            parse(data)
+    assert (_time.perf_counter() - start) / 200 < 2e-4          # generous: ~5-20 µs here, also for 1000 joints
+    assert MAX_MESSAGE_BYTES < 20_000
+
+
+def test_a_64_joint_message_with_256_byte_names_is_still_read():
+    names = [f"{i:03d}" + "n" * 253 for i in range(64)]
+    data = serialize_message(message(names, position=np.arange(64.0), velocity=np.ones(64), effort=np.zeros(64)))
+    from omx_control.nodes.wire import MAX_MESSAGE_BYTES
+    assert len(data) <= MAX_MESSAGE_BYTES
+    sample = parse(data)
+    assert sample.name == names and np.array_equal(sample.position, np.arange(64.0))
+
+
+class _FakeHandle:
+    """Stands in for an rclpy subscription handle: take_message pops the queued bytes."""
+
+    def __init__(self, queue):
+        self.queue = list(queue)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def take_message(self, _type, _raw):
+        return (self.queue.pop(0), None) if self.queue else None
+
+
+def _subscription(callback, newest_only, queue):
+    from types import SimpleNamespace
+
+    from omx_control.nodes import runtime
+    sub = object.__new__(runtime.JointStateSubscription)
+    sub.wire, sub.callback, sub.newest_only, sub.skipped, sub.taken = JointStateWire(NAMES), callback, newest_only, 0, 0
+    sub.subscription = SimpleNamespace(handle=_FakeHandle(queue))
+    return sub
+
+
+def _state_bytes(k):
+    return JointStateWire(NAMES).encode(k, 0, np.full(4, float(k)), np.zeros(4), np.zeros(4))
+
+
+def test_newest_only_delivers_the_newest_waiting_state_and_counts_the_skipped():
+    """Issue 11: of five states waiting, only the newest is answered; four are counted as skipped."""
+    got = []
+    sub = _subscription(lambda s: got.append(s.sec) or True, True, [_state_bytes(k) for k in (2, 3, 4, 5)])
+    sub._on_bytes(_state_bytes(1))
+    assert got == [5] and sub.skipped == 4 and sub.taken == 5
+
+
+def test_newest_only_falls_back_to_an_older_state_when_the_newer_ones_are_bad_input():
+    """Bad input waiting after a valid state does not cost that state its answer: the callback returns False
+    for each bad one and the next older one is offered."""
+    got = []
+
+    def callback(sample):
+        got.append(sample.sec if sample.name is not None else "bad")
+        return sample.name is not None
+    sub = _subscription(callback, True, [_state_bytes(3), b"\x00\x01\x00\x00" + b"\xff" * 40, b""])
+    sub._on_bytes(_state_bytes(2))
+    assert got == ["bad", "bad", 3] and sub.skipped == 1
+
+
+def test_in_order_mode_delivers_every_waiting_message():
+    got = []
+    sub = _subscription(lambda s: got.append(s.sec), False, [_state_bytes(k) for k in (2, 3)])
+    sub._on_bytes(_state_bytes(1))
+    assert got == [1, 2, 3] and sub.skipped == 0

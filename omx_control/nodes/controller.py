@@ -1,17 +1,30 @@
 """`omx_controller`: node `pdgc_controller`, the control laws of DESIGN §5 on joint_states.
 
-Every `joint_states` sample is answered by one command carrying that sample's stamp, on
+Each `joint_states` sample is answered by one command carrying that sample's stamp, on
 `goal_current` (A = u / torque_constant) or `goal_effort` (N·m) by `command_interface`, and by a
-`reference` message (θd, θ̇d, commanded torque after saturation). The law, the references and
-the stability check live in `omx_control.laws`, `.references` and `.stability`; this node only
+`reference` message (θd, θ̇d, commanded torque after saturation) — the newest waiting sample only
+(issue 11): when several wait (the controller fell behind), the older ones are obsolete, answering
+them would only delay the loop; they are counted as skipped. The law, the references and the
+stability check live in `omx_control.laws`, `.references` and `.stability`; this node only
 converts messages, keeps the parameters and logs (never from inside the per-sample callback).
+
+Sample rate: the rate of the answered samples is measured on a steady window (median stamp step
+over the last 0.2 s, from 0.5 s after the first answer); when the configured gains are unstable
+at that rate (omx_control.stability, at the current pose) the controller switches to fallback
+gains that are (stability.fallback_gains: same damping ratio, lower bandwidth), logs it once, shows
+it in `diagnostics`, and switches back when the rate allows (`fallback_gains: false`: warn only).
 
 Goals: `goal` (JointState positions, rad), `goal_pose` (PoseStamped in frame `world`: position in
 m, pitch from the orientation, seed 000 IK), `trajectory` (JointTrajectory). Until the first goal
 the first measured position is held. Bad goals are refused with one log line; the current goal
 stays. joint_states older than `stale_timeout` (or none for that long) stop the commands (logged
 once); when fresh states return after more than `stale_timeout` of sample time the controller
-holds the position measured then (bumpless: u = G(θ) − Kd θ̇ for pdgc) and waits for a new goal.
+holds the position measured then (bumpless: u = G(θ) − Kd θ̇ for pdgc) and waits for a new goal;
+a sample clock that went back (a new driver in lockstep) restarts the clock epoch and holds too.
+Malformed input on any topic is refused and counted at a cost that does not grow with its size
+(wire limits, `runtime.subscribe_bounded`); refusals are logged at most once per second per reason.
+Diagnostics (`diagnostics`, 1 Hz, status "<node>: loop"): answered / skipped / bad / stale samples,
+the measured rate, the gains in use and why.
 """
 from __future__ import annotations
 
@@ -25,6 +38,7 @@ from omx_control.nodes.runtime import declare, stamp_to_ns
 
 import numpy as np
 import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -37,7 +51,7 @@ from omx_control.config import config_path
 from omx_control.errors import ConfigError
 from omx_control.joint_io import JointInputError, JointOrder
 from omx_control.model import load_robot
-from omx_control.nodes.wire import FIELDS
+from omx_control.nodes.wire import FIELDS, MAX_MESSAGE_BYTES
 from omx_control.references import ReferenceSchedule
 
 try:  # seed 001 eq. 23 bound (lead's module)
@@ -49,7 +63,12 @@ COMMAND_INTERFACES = ("current", "effort")
 ELBOWS = ("up", "down")
 POSITION_LIMIT = 100.0     # rad: anything larger in joint_states is garbage, not an angle
 VELOCITY_LIMIT = 1000.0    # rad/s
-RATE_WINDOW = 64           # stamps kept to measure the sample rate
+RATE_WINDOW = 256          # answered stamps kept to measure the sample rate
+RATE_SPAN_NS = 200_000_000  # the rate: median stamp step over the last 0.2 s of samples (>= 16 steps)
+RATE_SETTLE_NS = 500_000_000  # no verdict on the rate before 0.5 s of answering (start-up, resume)
+RATE_CHANGE = 0.25         # a rate differing by more than this fraction from the judged one is a change
+MAX_POSE_BYTES = 1024      # a PoseStamped is ~90 bytes + its frame_id
+MAX_TRAJECTORY_BYTES = 256 * 1024  # ~1600 points of 4 joints with positions, velocities, accelerations
 CONTROLLER_NAME = "pdgc_controller"
 MAX_TRAJECTORY_START_OFFSET_S = 60.0  # a trajectory stamped further from the samples' time is refused
 GAIN_RANGE = (1e-9, 1e6)   # descriptor range of kp, kd (> 0); validate() checks finiteness too
@@ -144,6 +163,9 @@ class Controller(Node):
                                      "0: goals are steps; > 0: 4-5-6-7 moves of this duration, s",
                                      float_range=(0.0, 3600.0)),
             "elbow": declare(self, "elbow", defaults["elbow"], "IK branch for goal_pose: up | down"),
+            "fallback_gains": declare(self, "fallback_gains", bool(defaults["fallback_gains"]),
+                                      "true: when the gains are unstable at the measured sample rate, switch "
+                                      "to gains that are stable there until the rate is back | false: warn only"),
         }
         reason = validate(settings, n)
         if reason:
@@ -151,6 +173,10 @@ class Controller(Node):
         self.gain_bound = (np.asarray(proportional_gain_bounds(self.robot))
                            if proportional_gain_bounds is not None else None)
         self.schedule = ReferenceSchedule(self.robot.lower, self.robot.upper, self.names)
+        # the smallest inertia each joint drives over the joint limits: what fallback gains are sized for
+        self.inertia_min = stability.workspace_inertia_bounds(self.robot)[0]
+        self._fallback = None          # (rate Hz, spectral radius) while fallback gains are in use
+        self.fallback_switches = 0
         self._apply(settings)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -170,8 +196,10 @@ class Controller(Node):
         self._clock = self.get_clock()
         self._stamps = np.zeros(RATE_WINDOW, dtype=np.int64)
         self._stamp_count = 0
+        self._answering_since_ns = None  # stamp of the first answer after start-up or a resume
         self._rate_checked = None      # rate (Hz) of the last stability check
-        self._check_pending = True
+        self._rate_candidate = None    # a changed rate seen once: acted on when the next check confirms it
+        self._rate_measured = None
         self._stable_verdict = None
 
         # the 1-4 kHz topics as CDR bytes (runtime.JointStatePublisher / subscribe_joint_states)
@@ -181,16 +209,21 @@ class Controller(Node):
                                                       runtime.COMMAND_QOS)
         self.pub_reference = runtime.JointStatePublisher(self, "reference", self.names, FIELDS,
                                                          runtime.COMMAND_QOS)
-        runtime.subscribe_joint_states(self, "joint_states", self.on_joint_states, runtime.SENSOR_QOS,
-                                       self.names)
+        self.states = runtime.subscribe_joint_states(self, "joint_states", self.on_joint_states,
+                                                     runtime.SENSOR_QOS, self.names, newest_only=True)
         # GOAL_QOS (reliable, volatile) matches volatile publishers (ros2 topic pub, user code)
-        # as well as latched ones (omx_goal)
-        self.create_subscription(JointState, "goal", self.on_goal, runtime.GOAL_QOS)
-        self.create_subscription(PoseStamped, "goal_pose", self.on_goal_pose, runtime.GOAL_QOS)
-        self.create_subscription(JointTrajectory, "trajectory", self.on_trajectory,
-                                 runtime.GOAL_QOS)
-        self._timer = self.create_timer(0.1, self.housekeeping,
-                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # as well as latched ones (omx_goal); read as bytes, size-checked before they are parsed
+        for msg_type, topic, callback, max_bytes in (
+                (JointState, "goal", self.on_goal, MAX_MESSAGE_BYTES),
+                (PoseStamped, "goal_pose", self.on_goal_pose, MAX_POSE_BYTES),
+                (JointTrajectory, "trajectory", self.on_trajectory, MAX_TRAJECTORY_BYTES)):
+            runtime.subscribe_bounded(self, msg_type, topic, callback, runtime.GOAL_QOS, max_bytes,
+                                      lambda reason, topic=topic: self._refuse(topic, reason))
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = self.create_timer(0.1, self.housekeeping, clock=steady)
+        self.create_timer(1.0, self.publish_diagnostics, clock=steady)
+        self._warm_up()
         self.get_logger().info(
             f"ready: law {self.law_name}, robot {self.robot.name}, output {self.interface}, "
             f"kp {self.kp.tolist()}, kd {self.kd.tolist()}")
@@ -201,10 +234,15 @@ class Controller(Node):
 
     # ------------------------------------------------------------------ parameters
     def _apply(self, settings):
+        previous = getattr(self, "_settings", {})
+        same_gains = all(previous.get(key) == settings[key] for key in ("control_law", "kp", "kd"))
         self.law_name = settings["control_law"]
         self.law = laws.LAWS[self.law_name]
-        self.kp = np.array(settings["kp"], dtype=float)
-        self.kd = np.array(settings["kd"], dtype=float)
+        self.kp_configured = np.array(settings["kp"], dtype=float)
+        self.kd_configured = np.array(settings["kd"], dtype=float)
+        if not (same_gains and self._fallback is not None and settings["fallback_gains"]):
+            self.kp, self.kd = self.kp_configured, self.kd_configured
+            self._fallback = None      # new gains (or fallback off): judged again at the measured rate
         self.torque_limit = float(settings["torque_limit"])
         self.interface = settings["command_interface"]
         self.torque_constant = float(settings["torque_constant"])
@@ -212,6 +250,7 @@ class Controller(Node):
         self.stale_timeout_ns = int(self.stale_timeout * 1e9)
         self.schedule.goal_duration = float(settings["goal_duration"])
         self.elbow = settings["elbow"]
+        self.use_fallback = bool(settings["fallback_gains"])
         self._settings = dict(settings)
         self._check_pending = True
         self._warn_gain_bound()
@@ -242,22 +281,23 @@ class Controller(Node):
     # ------------------------------------------------------------------ the tick
     def on_joint_states(self, sample):
         """Answer one sample (runtime.Sample of a joint_states message): law -> saturation -> command +
-        reference with the sample's stamp."""
+        reference with the sample's stamp. True when the sample was used (answered, or judged stale),
+        False for bad input (the subscription then offers the next older waiting sample, if any)."""
         if sample.name is None:
             self.bad_states += 1
             self.warnings.note("bad joint_states skipped (unreadable bytes)", sample.frame_id)
-            return
+            return False
         try:
             q = self.order.order(sample.name, sample.position, field="position", limit=POSITION_LIMIT)
             dq = self.order.order(sample.name, sample.velocity, field="velocity", limit=VELOCITY_LIMIT)
         except JointInputError as err:
             self.bad_states += 1
             self.warnings.note(f"bad joint_states skipped ({err.reason})", str(err))
-            return
+            return False
         sec, nanosec = sample.sec, sample.nanosec
         stamp_ns = sec * 1_000_000_000 + nanosec
         if not self._fresh(q, stamp_ns):
-            return
+            return True
         t = (stamp_ns - self._epoch_ns) * 1e-9
         qd, dqd, ddqd = self.schedule.sample(t)
         u = laws.saturate(self.law(self.robot, q, dq, qd, dqd, ddqd, self.kp, self.kd),
@@ -270,13 +310,27 @@ class Controller(Node):
         self._t_last, self._q_last = t, q
         self._stamps[self._stamp_count % RATE_WINDOW] = stamp_ns
         self._stamp_count += 1
+        return True
+
+    def _warm_up(self):
+        """Run the tick's computations once (every law's kernels, saturation, the wire encoders) so that the
+        first state is answered within a period, not after first-call costs of several ms."""
+        n = len(self.names)
+        q, zero = np.clip(np.zeros(n), self.robot.lower, self.robot.upper), np.zeros(n)
+        self.order.order(self.names, q, field="position", limit=POSITION_LIMIT)
+        for law in laws.LAWS.values():
+            u = laws.saturate(law(self.robot, q, zero, q, zero, zero, self.kp, self.kd), self.torque_limit)
+        for publisher, values in ((self.pub_current, (u,)), (self.pub_effort, (u,)),
+                                  (self.pub_reference, (q, zero, u))):
+            publisher.serialize(0, 0, *values)
 
     def _fresh(self, q, stamp_ns):
         """Bookkeeping of one valid sample: False if it is stale (not to be answered). The first
         sample starts the clock and the hold. The first fresh one after stale ones holds its own
         position (bumpless resume: the arm ran without our commands for more than stale_timeout of
         sample time) unless a goal came meanwhile or the sample clock hardly advanced (a stalled
-        lockstep driver: nothing moved). Log lines go to the timer."""
+        lockstep driver: nothing moved); a clock that went back (a new lockstep driver) starts a new
+        epoch and holds. Log lines go to the timer."""
         self._last_arrival = time.monotonic()
         if self._epoch_ns is None:
             self._start(q, stamp_ns)
@@ -289,21 +343,30 @@ class Controller(Node):
                                              " s ago: commanding stopped"))
             return False
         if self._stale:
-            self._stale = False
-            t = (stamp_ns - self._epoch_ns) * 1e-9
-            if self._goal_while_stale:
-                what = "tracking the goal received meanwhile"
-            elif t - self._t_last <= self.stale_timeout:
-                # the sample clock barely moved (e.g. a lockstep driver that stalled): the arm has
-                # not run uncontrolled, so the goal stays
-                what = f"sample time advanced only {t - self._t_last:.3f} s: keeping the goal"
-            else:
-                self.schedule.hold(q, t)
-                what = "holding the measured position until a new goal"
-            self._goal_while_stale = False
-            self._events.append(("info", "fresh joint_states again after "
-                                         f"{self._last_arrival - self._stale_since:.3f} s: {what}"))
+            self._resume(q, stamp_ns)
         return True
+
+    def _resume(self, q, stamp_ns):
+        """The first fresh sample after stale ones (see `_fresh`)."""
+        self._stale = False
+        t = (stamp_ns - self._epoch_ns) * 1e-9
+        if t < self._t_last:
+            self._epoch_ns, t = stamp_ns, 0.0
+            self.schedule.hold(q, 0.0)
+            what = "the sample clock went back (a new driver?): holding the measured position"
+        elif self._goal_while_stale:
+            what = "tracking the goal received meanwhile"
+        elif t - self._t_last <= self.stale_timeout:
+            # the sample clock barely moved (e.g. a lockstep driver that stalled): the arm has
+            # not run uncontrolled, so the goal stays
+            what = f"sample time advanced only {t - self._t_last:.3f} s: keeping the goal"
+        else:
+            self.schedule.hold(q, t)
+            what = "holding the measured position until a new goal"
+        self._goal_while_stale = False
+        self._answering_since_ns = stamp_ns   # the rate is judged afresh
+        self._events.append(("info", "fresh joint_states again after "
+                                     f"{self._last_arrival - self._stale_since:.3f} s: {what}"))
 
     def _now_ns(self):
         """The node's clock (ns): system time unless ROS time (use_sim_time + /clock) is active; time.time_ns()
@@ -313,7 +376,7 @@ class Controller(Node):
 
     def _start(self, q, stamp_ns):
         """First sample: clock epoch, hold the measured position (or apply an early goal)."""
-        self._epoch_ns = stamp_ns
+        self._epoch_ns = self._answering_since_ns = stamp_ns
         age = self._now_ns() - stamp_ns
         self._stamp_check = abs(age) < 1_000_000_000
         self.schedule.hold(q, 0.0)
@@ -328,7 +391,7 @@ class Controller(Node):
     def _now(self):
         return self._t_last
 
-    def _set_goal(self, apply, what):
+    def _set_goal(self, apply, what, topic):
         """Run apply(t) now, or at the first sample if none came yet; log a refusal (one line)."""
         if self._epoch_ns is None:
             self._pending_goal = (apply, what)
@@ -337,10 +400,15 @@ class Controller(Node):
         try:
             apply(self._now())
         except ValueError as exc:
-            self.get_logger().warning(f"{what} refused: {exc}; keeping the current goal")
+            self._refuse(topic, f"{exc} ({what})")
             return
         self._goal_while_stale = self._stale
         self.get_logger().info(f"{what} accepted")
+
+    def _refuse(self, topic, reason):
+        """A refused goal / goal_pose / trajectory message: logged at once, at most once a second per topic
+        (a flood of bad goals costs a dict update each)."""
+        self.warnings.log_now(f"{topic} refused", f"{reason}; keeping the current goal")
 
     def on_goal(self, msg):
         try:
@@ -348,10 +416,10 @@ class Controller(Node):
                                       limit=POSITION_LIMIT)
             self.schedule.check_limits(q_goal, "goal")
         except ValueError as exc:
-            self.get_logger().warning(f"goal refused: {exc}; keeping the current goal")
+            self._refuse("goal", exc)
             return
         self._set_goal(lambda t: self.schedule.goal(q_goal, t),
-                       "goal " + np.array2string(q_goal, precision=4))
+                       "goal " + np.array2string(q_goal, precision=4), "goal")
 
     def on_goal_pose(self, msg):
         p, o = msg.pose.position, msg.pose.orientation
@@ -365,11 +433,11 @@ class Controller(Node):
             pitch = pitch_from_orientation(o.x, o.y, o.z, o.w, yaw)
             q_goal = np.asarray(self.robot.ik(position, pitch, elbow=self.elbow), dtype=float)
         except ValueError as exc:
-            self.get_logger().warning(f"goal_pose refused: {exc}; keeping the current goal")
+            self._refuse("goal_pose", exc)
             return
         self._set_goal(lambda t: self.schedule.goal(q_goal, t),
                        f"goal_pose ({p.x:.4f}, {p.y:.4f}, {p.z:.4f}) m pitch {pitch:.4f} rad -> q "
-                       + np.array2string(q_goal, precision=4))
+                       + np.array2string(q_goal, precision=4), "goal_pose")
 
     def on_trajectory(self, msg):
         try:
@@ -393,7 +461,7 @@ class Controller(Node):
             times = [pt.time_from_start.sec + 1e-9 * pt.time_from_start.nanosec for pt in points]
             stamp_ns = stamp_to_ns(msg.header.stamp)
         except ValueError as exc:
-            self.get_logger().warning(f"trajectory refused: {exc}; keeping the current goal")
+            self._refuse("trajectory", exc)
             return
 
         def apply(t_now):
@@ -404,7 +472,7 @@ class Controller(Node):
                                  "time (another clock?); stamp 0 starts the trajectory on arrival")
             self.schedule.trajectory(times, positions, velocities, accelerations, start, t_now)
 
-        self._set_goal(apply, f"trajectory of {len(points)} points")
+        self._set_goal(apply, f"trajectory of {len(points)} points", "trajectory")
 
     # ------------------------------------------------------------------ housekeeping (not the tick)
     def housekeeping(self):
@@ -421,37 +489,103 @@ class Controller(Node):
             self._stale, self._stale_since = True, self._last_arrival
             self.get_logger().warning(f"no joint_states for {now - self._last_arrival:.3f} s "
                                       f"(stale_timeout {self.stale_timeout:g} s): commanding stopped")
-        rate = self.measured_rate()
+        self._judge_rate()
+
+    def _judge_rate(self):
+        """Stability of the gains at the measured sample rate (housekeeping): judged at the first steady
+        rate, after a gain / law change, and when the rate changed by more than RATE_CHANGE in two checks
+        in a row (0.1 s apart: a steady window, not a burst). Unstable -> fallback gains (logged once);
+        stable again -> the configured gains (logged once)."""
+        rate = self._rate_measured = self.measured_rate()
         if rate is None or self._q_last is None:
             return
-        rate_changed = self._rate_checked is None or abs(rate - self._rate_checked) > 0.25 * rate
-        if not (self._check_pending or rate_changed):
-            return
-        check = stability.check_sample_rate(self.robot, self._q_last, self.kp, self.kd, rate,
-                                            law=self.law_name)
-        # log at start and after a gain/law change; after a rate change only if the verdict flips
-        if self._check_pending or check.stable != self._stable_verdict:
-            text = check.message(self.names) + f" (at pose {np.round(self._q_last, 3).tolist()} rad)"
-            if check.stable:
-                self.get_logger().info(text)
-            else:
-                self.get_logger().warning(text + ": the arm will oscillate; raise the driver rate "
-                                                 "or lower kd")
-        self._check_pending = False
+        if not self._check_pending:
+            if abs(rate - self._rate_checked) <= RATE_CHANGE * self._rate_checked:
+                self._rate_candidate = None
+                return
+            if self._rate_candidate is None or abs(rate - self._rate_candidate) > RATE_CHANGE * rate:
+                self._rate_candidate = rate           # seen once: confirm at the next check
+                return
+        self._rate_candidate = None
+        pending, self._check_pending = self._check_pending, False
         self._rate_checked = rate
+        check = stability.check_sample_rate(self.robot, self._q_last, self.kp_configured, self.kd_configured,
+                                            rate, law=self.law_name)
+        text = check.message(self.names) + f" (at pose {np.round(self._q_last, 3).tolist()} rad)"
+        flipped = check.stable != self._stable_verdict
         self._stable_verdict = check.stable
+        if check.stable:
+            if self._fallback is not None:
+                self.kp, self.kd, self._fallback = self.kp_configured, self.kd_configured, None
+                self.get_logger().info(f"answered rate {rate:.0f} Hz: {text}: back to the configured gains")
+            elif pending or flipped:
+                self.get_logger().info(text)
+            return
+        if not self.use_fallback:
+            if pending or flipped:
+                self.get_logger().warning(text + ": the arm will oscillate; raise the driver rate or lower kd "
+                                                 "(fallback_gains is off)")
+            return
+        kp, kd = stability.fallback_gains(self.kp_configured, self.kd_configured, rate, self.inertia_min)
+        fallback = stability.check_sample_rate(self.robot, self._q_last, kp, kd, rate, law=self.law_name)
+        self.kp, self.kd = kp, kd
+        self._fallback = (rate, fallback.spectral_radius)
+        self.fallback_switches += 1
+        self.get_logger().warning(
+            f"answered rate {rate:.0f} Hz: {text}: switched to fallback gains kp {np.round(kp, 4).tolist()}, "
+            f"kd {np.round(kd, 4).tolist()} (same damping ratio, lower bandwidth; spectral radius "
+            f"{fallback.spectral_radius:.4f} here) until the rate allows the configured gains")
 
     def measured_rate(self):
-        """Sample rate (Hz) from the median stamp step of the last samples, None until known."""
+        """Rate (Hz) of the answered samples: the median stamp step over the last RATE_SPAN_NS of sample time
+        (at least 16 steps), None until 0.5 s after the first answer (or a resume)."""
         count = min(self._stamp_count, RATE_WINDOW)
-        if count < 16:
+        if count < 17:
+            return None
+        newest = int(self._stamps[(self._stamp_count - 1) % RATE_WINDOW])
+        if newest - self._answering_since_ns < RATE_SETTLE_NS:
             return None
         stamps = np.sort(self._stamps[:count])
-        steps = np.diff(stamps)
+        recent = stamps[stamps >= newest - RATE_SPAN_NS]
+        steps = np.diff(recent if recent.size >= 17 else stamps[-17:])
         steps = steps[steps > 0]
-        if steps.size < 8:
+        if steps.size < 16:
             return None
         return 1e9 / float(np.median(steps))
+
+    # ------------------------------------------------------------------ diagnostics (1 Hz)
+    def publish_diagnostics(self):
+        """`diagnostics`: the loop's status "<node>: loop" — what was answered, skipped, refused, and the gains
+        in use with the reason."""
+        status = DiagnosticStatus(name=f"{self.get_name()}: loop", hardware_id=self.robot.name)
+        rate = self._rate_measured
+        if self._stale:
+            status.level, status.message = DiagnosticStatus.WARN, "stale joint_states: commanding stopped"
+        elif self._fallback is not None:
+            status.level = DiagnosticStatus.WARN
+            status.message = (f"fallback gains: configured gains unstable at the answered rate "
+                              f"{self._fallback[0]:.0f} Hz")
+        elif self._epoch_ns is None:
+            status.level, status.message = DiagnosticStatus.OK, "waiting for joint_states"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, "configured gains"
+        values = {
+            "answered_states": self.answered_count, "skipped_states": self.states.skipped,
+            "bad_states": self.bad_states, "stale_states": self.stale_samples, "stale": self._stale,
+            "answered_rate_hz": "unknown" if rate is None else f"{rate:.1f}",
+            "gains": "configured" if self._fallback is None else "fallback", "fallback_switches":
+            self.fallback_switches, "kp": np.round(self.kp, 6).tolist(), "kd": np.round(self.kd, 6).tolist(),
+            "control_law": self.law_name, "command_interface": self.interface,
+        }
+        values.update(sorted(self.warnings.totals.items()))      # refusals and bad input, by reason
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self._clock.now().to_msg()
+        self.diagnostics_pub.publish(array)
+
+    @property
+    def answered_count(self):
+        return self._stamp_count
 
 
 def main(args=None):

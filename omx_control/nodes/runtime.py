@@ -41,6 +41,7 @@ takes at most ``spin_timeout`` + the running callback).
 from __future__ import annotations
 
 import array
+import math
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -70,7 +71,9 @@ from rclpy.qos import (  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from omx_control.nodes.wire import FIELDS, JointStateWire, Sample, WireError  # noqa: E402
+from omx_control.nodes.wire import (  # noqa: E402
+    FIELDS, MAX_MESSAGE_BYTES, JointStateWire, OtherRepresentation, Sample, WireError, check_limits,
+    known_representation)
 
 try:  # the RCLError type of the C extension (bad --ros-args syntax, ...)
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
@@ -79,8 +82,8 @@ except (ImportError, AttributeError):  # pragma: no cover
     _RCLError = RuntimeError
 
 __all__ = [
-    "COMMAND_QOS", "GOAL_QOS", "JointStatePublisher", "LATCHED_QOS", "SENSOR_QOS", "Sample", "StartupInterrupt",
-    "ThrottledWarnings", "subscribe_joint_states",
+    "COMMAND_QOS", "GOAL_QOS", "JointStatePublisher", "JointStateSubscription", "LATCHED_QOS", "SENSOR_QOS", "Sample", "StartupInterrupt",
+    "ThrottledWarnings", "subscribe_bounded", "subscribe_joint_states",
     "declare", "install_startup_handlers", "joint_state", "message_type", "ns_to_stamp", "request_exit",
     "run_node", "stamp_to_ns", "stop_requested",
 ]
@@ -576,50 +579,114 @@ class JointStatePublisher:
         return msg
 
 
-def subscribe_joint_states(node: Node, topic: str, callback: Callable[[Sample], None], qos: QoSProfile,
-                           names: Sequence[str], fields: Sequence[str] = FIELDS):
-    """Subscription whose callback gets a `wire.Sample` (stamp, names, float64 arrays) of each JointState.
+class JointStateSubscription:
+    """A JointState subscription read as bytes (see `subscribe_joint_states`): `subscription` (rclpy's),
+    `skipped` = messages passed over because a newer one was waiting (newest_only), `taken` = messages taken."""
 
-    The bytes are read by `JointStateWire` (fixed offsets for messages with these names and fields, any other
-    JointState parsed in full, bytes in another representation by rclpy; ~3-6 µs instead of rclpy's ~9 µs
-    conversion), or, if the codec failed its check, converted by rclpy as usual. Bytes nothing can read reach
-    the callback as a Sample with `name` None and the reason in `frame_id` (count and skip it).
-    """
-    def from_message(msg):
-        return Sample(msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id, msg.name,
-                      np.asarray(msg.position, dtype=float), np.asarray(msg.velocity, dtype=float),
-                      np.asarray(msg.effort, dtype=float))
+    def __init__(self, node: Node, topic: str, callback: Callable[[Sample], Any], qos: QoSProfile,
+                 names: Sequence[str], fields: Sequence[str], newest_only: bool) -> None:
+        self.wire = _wire(names, fields)
+        self.callback = callback
+        self.newest_only = bool(newest_only)
+        self.skipped = 0
+        self.taken = 0
+        self.subscription = node.create_subscription(JointState, topic, self._on_bytes, qos, raw=True)
 
-    wire = _wire(names, fields)
-    if wire is None:
-        return node.create_subscription(JointState, topic, lambda msg: callback(from_message(msg)), qos)
-    decode = wire.decode
-
-    def deliver(data):
-        try:
-            sample = decode(data)
-        except WireError as err:            # e.g. another data representation: let rclpy read it
+    def read(self, data) -> Sample:
+        """Bytes of one message -> Sample; bytes nothing can read (or beyond the wire limits) -> a Sample with
+        `name` None and the reason in `frame_id`. Work is bounded by wire.MAX_MESSAGE_BYTES."""
+        if self.wire is not None:
             try:
-                sample = from_message(deserialize_message(data, JointState))
-            except Exception:  # noqa: BLE001 - unreadable bytes are bad input, not a crash
-                sample = Sample(0, 0, str(err), None, _NO_VALUES, _NO_VALUES, _NO_VALUES)
-        callback(sample)
+                return self.wire.decode(data)
+            except OtherRepresentation:
+                pass                          # another data representation: rclpy's reader below
+            except WireError as err:
+                return _unreadable(str(err))
+        if len(data) > MAX_MESSAGE_BYTES:
+            return _unreadable(f"oversized message: {len(data)} bytes, at most {MAX_MESSAGE_BYTES} read")
+        if not known_representation(data):
+            return _unreadable("not a serialized message")
+        try:
+            msg = deserialize_message(data, JointState)
+        except Exception as exc:  # noqa: BLE001 - unreadable bytes are bad input, not a crash
+            return _unreadable(f"not a serialized JointState ({_one_line(exc)})")
+        stamp = msg.header.stamp
+        sample = Sample(stamp.sec, stamp.nanosec, msg.header.frame_id, list(msg.name),
+                        np.asarray(msg.position, dtype=float), np.asarray(msg.velocity, dtype=float),
+                        np.asarray(msg.effort, dtype=float))
+        reason = check_limits(sample)
+        return sample if reason is None else _unreadable(reason)
 
-    def on_bytes(data):
-        deliver(data)
+    def _on_bytes(self, data) -> None:
         # The executor takes one message per "new message" event. Twice in ~20 bench runs on a loaded machine
-        # every answer came a constant 284 / 588 ms late: a queue that never drained, as if events had been
-        # lost. So a waiting message never depends on a later event: take whatever else is waiting, in order,
-        # after each one (~1 µs when the queue is empty, after the callback's own publishes).
-        handle = subscription.handle
+        # every answer came a constant 284 / 588 ms late: a queue that never drained. So a waiting message never
+        # depends on a later event: take whatever else is waiting after each one (~1 µs when the queue is empty).
+        handle = self.subscription.handle
+        batch = [data]
         while True:
             with handle:
                 taken = handle.take_message(JointState, True)
             if taken is None:
+                break
+            batch.append(taken[0])
+        self.taken += len(batch)
+        if not self.newest_only:
+            for item in batch:
+                self.callback(self.read(item))
+            return
+        # newest first: a state older than one that could be used is obsolete (answering it is only a delay);
+        # an older one is read only when every newer one was bad input
+        for index in range(len(batch) - 1, -1, -1):
+            if self.callback(self.read(batch[index])):
+                self.skipped += index
                 return
-            deliver(taken[0])
-    subscription = node.create_subscription(JointState, topic, on_bytes, qos, raw=True)
-    return subscription
+
+
+def subscribe_joint_states(node: Node, topic: str, callback: Callable[[Sample], Any], qos: QoSProfile,
+                           names: Sequence[str], fields: Sequence[str] = FIELDS, *,
+                           newest_only: bool = False) -> JointStateSubscription:
+    """Subscription whose callback gets a `wire.Sample` (stamp, names, float64 arrays) of each JointState.
+
+    The bytes are read by `JointStateWire` (fixed offsets for messages with these names and fields, any other
+    JointState parsed in full, bytes in another representation by rclpy; ~3-6 µs instead of rclpy's ~9 µs
+    conversion), or, if the codec failed its check, by rclpy. Bytes nothing can read, and messages beyond the
+    wire limits (`wire.MAX_JOINTS` joints, `wire.MAX_NAME_BYTES` per name, refused before they are parsed
+    further), reach the callback as a Sample with `name` None and the reason in `frame_id` (count and skip it).
+
+    newest_only: of the messages waiting when the callback runs, only the newest is delivered; the callback
+    returns True when it used the sample (answered it, or judged it stale), False for bad input, and then the
+    next older one is delivered. The messages passed over are counted in `.skipped` (a realtime controller:
+    a command for an obsolete state is a delay).
+    """
+    return JointStateSubscription(node, topic, callback, qos, names, fields, newest_only)
+
+
+def subscribe_bounded(node: Node, msg_type: type, topic: str, callback: Callable[[Any], None], qos: QoSProfile,
+                      max_bytes: int, refused: Callable[[str], None]):
+    """Subscription for messages a user sends now and then (goals), flood-proof (issue 11): the bytes are taken
+    raw, a message longer than `max_bytes` is refused unread (``refused(reason)``, nothing parsed), others are
+    deserialized by rclpy and passed to `callback`; bytes rclpy cannot read are refused too. So a flood of
+    malformed or oversized messages costs a length check each, not a conversion that grows with their size."""
+    name = getattr(msg_type, "__name__", str(msg_type))
+
+    def on_bytes(data):
+        if len(data) > max_bytes:
+            refused(f"oversized {name}: {len(data)} bytes, at most {max_bytes} read")
+            return
+        if not known_representation(data):
+            refused(f"unreadable {name} bytes (no serialized message)")
+            return
+        try:
+            msg = deserialize_message(data, msg_type)
+        except Exception as exc:  # noqa: BLE001 - bad input, not a crash
+            refused(f"unreadable {name} bytes ({_one_line(exc)})")
+            return
+        callback(msg)
+    return node.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
+
+
+def _unreadable(reason: str) -> Sample:
+    return Sample(0, 0, reason, None, _NO_VALUES, _NO_VALUES, _NO_VALUES)
 
 
 _NO_VALUES = np.empty(0)
@@ -651,6 +718,7 @@ class ThrottledWarnings:
             raise ValueError(f"level {level!r}: expected 'warn', 'error' or 'info'")
         self.level = level
         self._logger = node.get_logger()
+        self._logged_at: dict[str, float] = {}
         self._timer = node.create_timer(self.period, self.flush,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -659,6 +727,19 @@ class ThrottledWarnings:
         self._counts[reason] = self._counts.get(reason, 0) + 1
         if detail:
             self._details[reason] = detail
+
+    def log_now(self, reason: str, detail: str = "") -> None:
+        """For events a user waits to read (a refused goal): logged at once as ``"<reason>: <detail>"`` unless
+        the same reason was logged less than ``period`` s ago; then it is only noted (a flood of them costs a
+        dict update each and one line per period)."""
+        import time as _time
+        now = _time.monotonic()
+        if now - self._logged_at.get(reason, -math.inf) < self.period:
+            self.note(reason, detail)
+            return
+        self._logged_at[reason] = now
+        self.totals[reason] = self.totals.get(reason, 0) + 1
+        self._emit(f"{reason}: {detail}" if detail else reason)
 
     def flush(self) -> None:
         """Log every reason noted since the last flush (called by the timer; callable directly)."""

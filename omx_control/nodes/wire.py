@@ -14,6 +14,10 @@ header.frame_id (uint32 length incl. NUL, bytes, NUL), name (uint32 count, then 
 bytes, NUL, each length 4-aligned), position, velocity, effort (uint32 count, then the float64 values 8-aligned).
 Padding bytes are not specified (rmw leaves them as they were): never compared.
 
+Bad input costs next to nothing (issue 11): a message larger than `MAX_MESSAGE_BYTES`, with more than
+`MAX_JOINTS` names or values per field, or a name / frame_id longer than `MAX_NAME_BYTES` is refused before it is
+parsed further (`WireError`), so no work grows with a bad message's size.
+
 `verify()` checks the codec against rclpy.serialization once (the nodes call it at start-up and fall back to
 ordinary messages if it fails, e.g. under an rmw with another data representation).
 """
@@ -24,7 +28,8 @@ from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["FIELDS", "JointStateWire", "WireError", "Sample", "parse"]
+__all__ = ["FIELDS", "known_representation", "MAX_JOINTS", "MAX_MESSAGE_BYTES", "MAX_NAME_BYTES", "JointStateWire", "OtherRepresentation",
+           "WireError", "Sample", "parse"]
 
 FIELDS = ("position", "velocity", "effort")
 ENCAPSULATION = b"\x00\x01\x00\x00"          # CDR_LE (PLAIN_CDR, little endian), options 0
@@ -34,10 +39,24 @@ _STAMP = struct.Struct("<iI")
 _EMPTY = np.empty(0)
 _EMPTY.flags.writeable = False
 _TAIL = (0, 1, 2, 3)                          # a writer may pad the end of a message to 4 bytes
+#: Encapsulation ids of the other DDS data representations (CDR big endian, PL_CDR, XCDR2 variants): bytes
+#: starting with one of them go to rclpy's reader; any other start is not a message.
+_OTHER_REPRESENTATIONS = frozenset(bytes((0, k)) for k in (0, 2, 3, 6, 7, 8, 9, 10, 11))
+#: Largest JointState a node reads (joints per message, bytes per name or frame_id): an arm has a few joints,
+#: a whole robot tens; anything larger is refused as bad input before it is parsed.
+MAX_JOINTS = 64
+MAX_NAME_BYTES = 256
+#: Bytes of the largest message within those limits (header, frame_id, MAX_JOINTS names, three full fields).
+MAX_MESSAGE_BYTES = (4 + 8 + 4 + MAX_NAME_BYTES + 4 + 4 + MAX_JOINTS * (4 + MAX_NAME_BYTES + 4)
+                     + len(FIELDS) * (8 + 8 * MAX_JOINTS))
 
 
 class WireError(ValueError):
-    """Bytes that are not a JointState in the expected representation."""
+    """Bytes that are not a JointState in the expected representation, or one beyond the size limits."""
+
+
+class OtherRepresentation(WireError):
+    """Bytes in another data representation than CDR little endian (rclpy may still read them)."""
 
 
 class Sample(NamedTuple):
@@ -62,29 +81,39 @@ def _align(offset: int, size: int) -> int:
 
 
 def parse(data) -> Sample:
-    """Any serialized JointState (names, frame_id and fields of any length) -> Sample. WireError if the bytes
-    are not one (wrong header, truncated, counts past the end)."""
+    """Any serialized JointState within the size limits (names, frame_id and fields of any length up to them) ->
+    Sample. WireError if the bytes are not one (wrong header, truncated, counts past the end) or exceed a limit
+    (checked before the part beyond it is read); OtherRepresentation for another encapsulation."""
+    size = len(data)
+    if size > MAX_MESSAGE_BYTES:
+        raise WireError(f"oversized message: {size} bytes, at most {MAX_MESSAGE_BYTES} read")
+    if data[:2] != ENCAPSULATION[:2]:
+        head = bytes(data[:4]).hex()
+        if bytes(data[:2]) in _OTHER_REPRESENTATIONS and size > 4:
+            raise OtherRepresentation(f"encapsulation {head}: expected CDR little endian ({ENCAPSULATION.hex()})")
+        raise WireError(f"{size} bytes starting {head or '(none)'}: not a serialized JointState")
     try:
-        if data[:2] != ENCAPSULATION[:2]:
-            raise WireError(f"encapsulation {bytes(data[:4]).hex()}: expected CDR little endian "
-                            f"({ENCAPSULATION.hex()})")
         sec, nanosec = _STAMP.unpack_from(data, 4)
         (length,) = _U32.unpack_from(data, 12)
+        _check_string(length, "frame_id")
         frame_id = bytes(data[16:16 + length - 1]).decode()
         offset = _align(16 + length, 4)
         (count,) = _U32.unpack_from(data, offset)
+        _check_count(count, "names")
         offset += 4
         names = []
         for _ in range(count):
             offset = _align(offset, 4)
             (length,) = _U32.unpack_from(data, offset)
+            _check_string(length, "a joint name")
             offset += 4
             names.append(bytes(data[offset:offset + length - 1]).decode())
             offset += length
         arrays = []
-        for _ in FIELDS:
+        for field in FIELDS:
             offset = _align(offset, 4)
             (count,) = _U32.unpack_from(data, offset)
+            _check_count(count, field)
             offset += 4
             if count:
                 offset = _align(offset, 8)
@@ -97,6 +126,35 @@ def parse(data) -> Sample:
             raise
         raise WireError(f"not a serialized JointState ({exc})") from None
     return Sample(sec, nanosec, frame_id, names, *arrays)
+
+
+def known_representation(data) -> bool:
+    """True when the bytes start with a DDS encapsulation id (CDR / PL_CDR / XCDR2, either endianness) and
+    carry more than the header: anything else is not a serialized message (checked before rclpy reads it,
+    whose C reader prints a line for every malformed message)."""
+    return len(data) > 4 and (data[:2] == ENCAPSULATION[:2] or bytes(data[:2]) in _OTHER_REPRESENTATIONS)
+
+
+def _check_count(count: int, what: str) -> None:
+    if count > MAX_JOINTS:
+        raise WireError(f"{count} {what}: at most {MAX_JOINTS} read")
+
+
+def _check_string(length: int, what: str) -> None:
+    """`length` = the CDR string length, NUL included."""
+    if length > MAX_NAME_BYTES + 1:
+        raise WireError(f"{what} of {length - 1} bytes: at most {MAX_NAME_BYTES} read")
+    if length == 0:
+        raise WireError(f"{what} without its NUL terminator")
+
+
+def check_limits(sample: Sample) -> Optional[str]:
+    """Why a Sample read by another reader (rclpy, for another representation) exceeds the limits, or None."""
+    if len(sample.name) > MAX_JOINTS or max(len(sample.position), len(sample.velocity), len(sample.effort)) > MAX_JOINTS:
+        return f"more than {MAX_JOINTS} joints"
+    if len(sample.frame_id) > MAX_NAME_BYTES or any(len(name) > MAX_NAME_BYTES for name in sample.name):
+        return f"a name longer than {MAX_NAME_BYTES} characters"
+    return None
 
 
 class JointStateWire:

@@ -1,0 +1,241 @@
+"""The realtime loop as a user starts it, observed from outside (issue 11): for tests and benchmarks.
+
+    from helpers.loop_harness import RealtimeLoop, cpu_hog
+    with cpu_hog():                                   # optional: one CPU-bound process beside the loop
+        loop = RealtimeLoop(workdir)                  # omx_driver (config/driver.yaml: realtime 1 kHz, watchdog
+        try:                                          # 100 ms), then 0.5 s later omx_controller (controller.yaml)
+            loop.goal(HOLD); assert loop.reached(HOLD)
+            loop.reset_statistics(); t0 = loop.now_ns()
+            summary = loop.flood(1.0)                 # test/helpers/flood.py on every input topic
+            bus = loop.bus(); deviation = loop.hold_deviation(HOLD, t0, loop.now_ns())
+        finally:
+            codes = loop.stop()                       # SIGINT both: [controller, driver] exit codes
+
+Processes are conftest `Proc`s (own process group, killed at teardown); the probe is a conftest `Probe` on an
+EventsExecutor that reads joint_states as bytes (the flood puts garbage on that topic too) and keeps the
+driver's states: (arrival ns wall clock, stamp ns, q, effort). Everything runs on this process's ROS domain.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from conftest import BIN, REPO, Probe, Proc
+
+from omx_control.nodes.wire import JointStateWire
+
+NAMES = ["joint1", "joint2", "joint3", "joint4"]
+HOLD = np.array([0.3, -0.4, 0.5, 0.2])        # rad: away from the stops, gravity loads joints 2-4
+GOAL = np.array([-0.4, 0.2, -0.3, 0.6])
+DRIVER_YAML = REPO / "config" / "driver.yaml"
+CONTROLLER_YAML = REPO / "config" / "controller.yaml"
+FLOOD = REPO / "test" / "helpers" / "flood.py"
+KT = 1.78
+
+
+@contextmanager
+def cpu_hog(workdir: Path | None = None):
+    """One CPU-bound process (a Python busy loop) for the duration of the block."""
+    proc = subprocess.Popen([sys.executable, "-c", "while True: pass"], stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        yield proc
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+class RealtimeLoop:
+    """Driver + controller as a user starts them, and a probe watching from outside."""
+
+    def __init__(self, workdir: Path, driver_args=(), controller_args=(), controller_delay=0.5,
+                 start_controller=True):
+        self.workdir = Path(workdir)
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        self.procs: list[Proc] = []
+        self.driver = self.controller = None
+        self.probe = Probe("loop_probe", executor="events")
+        try:
+            self._setup()
+            self.driver = self.start_driver(driver_args)
+            if start_controller:
+                time.sleep(controller_delay)
+                self.controller = self.start_controller(controller_args)
+        except BaseException:
+            self.stop()
+            raise
+
+    # ------------------------------------------------------------------ set-up
+    def _setup(self):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+
+        node = self.probe.node
+        self.states = []                    # (arrival ns, stamp ns, q (4,), effort (4,)) of the driver's states
+        self.bad_on_joint_states = 0
+        wire = JointStateWire(NAMES)
+
+        def on_state(data):
+            arrival = time.time_ns()
+            try:
+                s = wire.decode(data)
+            except ValueError:
+                self.bad_on_joint_states += 1
+                return
+            if s.name != NAMES or s.frame_id or s.position.size != 4 or not np.isfinite(s.position).all() \
+                    or s.effort.size != 4:
+                self.bad_on_joint_states += 1   # the flood's, not the driver's
+                return
+            self.states.append((arrival, s.stamp_ns, s.position.copy(), s.effort.copy()))
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self._state_sub = node.create_subscription(JointState, "joint_states", on_state, qos, raw=True)
+        self.diagnostics = self.probe.collect("diagnostics", DiagnosticArray, 1000)
+        self.goal_pub = node.create_publisher(JointState, "goal", qos)
+
+    def _launch(self, tag, argv):
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        proc = Proc([str(a) for a in argv], self.workdir, env, f"{len(self.procs):02d}_{tag}")
+        self.procs.append(proc)
+        return proc
+
+    def start_driver(self, args=()):
+        """omx_driver with config/driver.yaml (+ args, e.g. "-p", "rate:=500.0")."""
+        proc = self._launch("driver", [BIN / "omx_driver", "--ros-args", "--params-file", DRIVER_YAML, *args])
+        self.driver = proc
+        return proc
+
+    def start_controller(self, args=()):
+        proc = self._launch("controller", [BIN / "omx_controller", "--ros-args", "--params-file",
+                                           CONTROLLER_YAML, *args])
+        self.controller = proc
+        return proc
+
+    def wait_answering(self, timeout=90.0):
+        """Until the controller logged "ready" and the driver counts answered samples."""
+        assert self.controller.wait_for_output("ready", timeout, stream="stderr"), self.logs()
+        assert self.probe.wait_until(lambda: int(self.bus().get("answered_samples", 0)) > 0, timeout), self.logs()
+
+    # ------------------------------------------------------------------ reading
+    def now_ns(self):
+        return time.time_ns()
+
+    def _status(self, suffix):
+        for array in reversed(list(self.diagnostics)):
+            for status in array.status:
+                if status.name.endswith(suffix):
+                    values = {kv.key: kv.value for kv in status.values}
+                    values["_message"] = status.message
+                    return values
+        return {}
+
+    def bus(self):
+        """The driver's latest bus status {key: str}."""
+        return self._status("omx_driver: bus")
+
+    def joint(self, name):
+        return self._status(f"omx_driver: {name}")
+
+    def loop_status(self):
+        """The controller's latest status "pdgc_controller: loop"."""
+        return self._status(": loop")
+
+    def fresh_bus(self, after_ns, timeout=5.0):
+        """The first bus status published after wall time `after_ns` (diagnostics at 2 Hz)."""
+        def find():
+            for array in reversed(list(self.diagnostics)):
+                stamp = array.header.stamp.sec * 1_000_000_000 + array.header.stamp.nanosec
+                if stamp <= after_ns:
+                    return None
+                for status in array.status:
+                    if status.name == "omx_driver: bus":
+                        return {kv.key: kv.value for kv in status.values}
+            return None
+        assert self.probe.wait_until(lambda: find() is not None, timeout), "no fresh driver diagnostics"
+        return find()
+
+    def window(self, t_from_ns, t_to_ns=None):
+        """Driver states stamped in [t_from, t_to]: (arrival ns, stamp ns, q, effort) arrays."""
+        rows = [s for s in list(self.states) if s[1] >= t_from_ns and (t_to_ns is None or s[1] <= t_to_ns)]
+        if not rows:
+            return (np.empty(0, np.int64),) * 2 + (np.empty((0, 4)),) * 2
+        arrival, stamp, q, effort = zip(*rows)
+        return np.array(arrival), np.array(stamp), np.array(q), np.array(effort)
+
+    def hold_deviation(self, q_hold, t_from_ns, t_to_ns):
+        _, _, q, _ = self.window(t_from_ns, t_to_ns)
+        assert len(q) > 0, "no driver states in the window"
+        return float(np.abs(q - q_hold).max())
+
+    def state_ages_ms(self, t_from_ns, t_to_ns=None):
+        """Age of each driver state at this subscriber: arrival − stamp (ms)."""
+        arrival, stamp, _, _ = self.window(t_from_ns, t_to_ns)
+        return (arrival - stamp) * 1e-6
+
+    # ------------------------------------------------------------------ acting
+    def goal(self, q):
+        from omx_control.nodes.runtime import joint_state
+        assert self.probe.wait_for_subscribers(self.goal_pub, timeout=30.0), self.logs()
+        t = self.now_ns()
+        self.goal_pub.publish(joint_state(NAMES, 0, position=np.asarray(q, dtype=float)))
+        return t
+
+    def reached(self, q, tolerance=1e-3, within_s=2.0, hold_s=0.2):
+        """True when, `within_s` s after the goal (sent now), every state of the following `hold_s` s is
+        within `tolerance` rad of q on every joint."""
+        t_goal = self.goal(q)
+        t_check = t_goal + int(within_s * 1e9)
+        self.probe.wait_until(lambda: self.states and self.states[-1][1] >= t_check + int(hold_s * 1e9),
+                              within_s + hold_s + 10.0)
+        _, _, positions, _ = self.window(t_check, t_check + int(hold_s * 1e9))
+        return len(positions) > 0 and float(np.abs(positions - q).max()) < tolerance
+
+    def error_after(self, q, t_goal_ns, seconds):
+        """Largest |q_i − goal_i| (rad) over the states stamped in [t_goal + seconds, +0.2 s]."""
+        _, _, positions, _ = self.window(t_goal_ns + int(seconds * 1e9), t_goal_ns + int((seconds + 0.2) * 1e9))
+        return float(np.abs(positions - q).max()) if len(positions) else float("inf")
+
+    def reset_statistics(self):
+        from std_srvs.srv import Trigger
+        client = self.probe.node.create_client(Trigger, "/omx_driver/reset_statistics")
+        assert client.wait_for_service(timeout_sec=10.0), "no ~/reset_statistics"
+        future = client.call_async(Trigger.Request())
+        assert self.probe.wait_until(future.done, 10.0) and future.result().success
+        self.probe.node.destroy_client(client)
+
+    def flood(self, duration=1.0, rate=100.0, topics=None):
+        """Run test/helpers/flood.py to completion; its summary (messages sent per topic and kind)."""
+        argv = [sys.executable, FLOOD, "--duration", duration, "--rate", rate]
+        if topics:
+            argv += ["--topics", *topics]
+        proc = self._launch("flood", argv)
+        code = proc.wait(60.0 + duration)
+        assert code == 0, proc.stderr[-2000:]
+        line = [x for x in proc.stdout.splitlines() if x.startswith("flood: {")][-1]
+        return json.loads(line[len("flood: "):])
+
+    def logs(self):
+        return "\n".join(f"--- {p.argv[0]}\n{p.stderr[-3000:]}" for p in self.procs)
+
+    def stop(self):
+        """SIGINT controller then driver (and anything else started); returns [controller, driver] codes."""
+        codes = {}
+        for proc in reversed(self.procs):
+            codes[id(proc)] = proc.stop(timeout=10)
+        self.probe.close()
+        return [codes.get(id(p)) for p in (self.controller, self.driver)]
+
+
+def kill(proc, sig=signal.SIGKILL):
+    """Send `sig` to the process (not its group); returns the wall time (ns) just before."""
+    t = time.time_ns()
+    proc.popen.send_signal(sig)
+    return t
