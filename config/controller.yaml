@@ -6,18 +6,21 @@ pdgc_controller:
     robot: omx_x                  # config/robots/<name>.yaml or a path
     joints: [joint1, joint2, joint3, joint4]
     control_law: pdgc             # pdgc | pd_desired_gravity | pd | pd_feedforward | pd_feedforward_desired
-    # Stable at every pose (full sampled loop, omx_control.stability) when the controller answers every
-    # other sample of the 1 kHz driver: kd_i = 0.7 m_min_i / T and kp_i T <= 0.7 kd_i at T = 2 ms
-    # (JURY_FRACTION 0.35 of the per-joint Jury limits; m_min_i from workspace_inertia_bounds), kp_1, kp_2
-    # for the best ITAE of seed 000's pi/4 step. Max rho over 9^3 poses of the joint limits: 0.9969 at
-    # T = 2 ms (delay 0 and 0.25 T), 0.9985 at 1 ms (delay 0.5 T); still < 1 with the period 1.27x longer
-    # (1.69x at 1 ms, delay 0.5; 17^3 poses). rho itself cannot show a margin: kd_1 < 2 m_min_1/T leaves
-    # joint 1 a slow mode where it drives m_max_1 = 112 m_min_1, rho >= sqrt(1 - kd_1 T/m_max_1).
-    # The pi/4 step simulated at 1 kHz (ZOH, |u| <= 4 N.m): IAE 0.225, ISE 0.153, ITAE 0.0133,
-    # ITSE 0.0068; overshoot 0.1/8.1/19.6/18.4 %, 2 % settling 0.13/0.31/0.21/0.10 s (previous
-    # defaults, unstable at 500 Hz: 0.280, 0.156, 0.0311, 0.0100; 35/46/13/41 %; 0.14/0.51/0.52/0.14 s).
-    kp: [0.9514, 14.0000, 48.0500, 14.9600]
-    kd: [0.08402, 0.7715, 0.1373, 0.04277]
+    # Stable at every pose (full sampled loop with late commands, omx_control.stability) in the realtime loop,
+    # whose commands act D whole periods after their state: T = 1 ms with D = 0..3, and T = 2 ms (the controller
+    # answering every other sample) with D = 0..1; still so with every period 1.25x longer. Max rho over 9^3
+    # poses of q2..q4 over the joint limits, the minimum-inertia poses (workspace_inertia_bounds), q = 0 and the
+    # pi/4 goal: 1 ms D 0/1/2/3: 0.9986/0.9989/0.9991/0.9994; 2 ms D 0/1: 0.9975/0.9985 (unstable from 3.9
+    # periods late at 1 ms, 1.7 at 2 ms). rho cannot show the margin: joint 1 keeps a slow mode where it drives
+    # m_max_1 = 112 m_min_1. Per-joint gains for the best ITAE of seed 000's pi/4 step (0 -> (pi/4, -pi/4, -pi/4,
+    # -pi/4)) simulated at 1 kHz (ZOH, |u| <= 4 N.m; indices over 1 s; per joint 1/2/3/4):
+    #   D = 0: IAE 0.284, ISE 0.166, ITAE 0.0226, ITSE 0.0089; overshoot 0.0/0.6/19.6/4.2 %, 2 % settling
+    #          0.13/0.29/0.33/0.28 s; within 1e-3 rad for good from 0.19/0.63/0.64/0.49 s
+    #   D = 2: IAE 0.292, ISE 0.173, ITAE 0.0237, ITSE 0.0094; overshoot 0.7/0.2/19.7/11.0 %, 2 % settling
+    #          0.12/0.30/0.34/0.28 s; within 1e-3 rad for good from 0.33/0.63/0.67/0.49 s
+    # (previous defaults, built for T = 2 ms at delay 0: rho 1.17 at 1 ms with D = 2; ITAE 0.0133 at D = 0).
+    kp: [0.8761, 4.1639, 3.9013, 2.5593]
+    kd: [0.07804, 0.55132, 0.02144, 0.01395]
     torque_limit: 4.0             # |u| per joint, seed 000 §IV.B (XM430-W350)
     command_interface: current    # current: goal_current in A (u / torque_constant) | effort: goal_effort in N·m
     torque_constant: 1.78         # N·m/A, ROBOTIS open_manipulator_controls (PARAMETERS.md)

@@ -49,24 +49,31 @@ is better damped (ISE at 1 kHz: ρ = 0.993 at q = (π/4, −π/4, −π/4, −π
 must be judged at the pose the arm is at: the controller checks the first measured pose and the
 current one whenever gains change.
 
-Late commands (real servos: the goal current written d·T after sample k acts from then on, the
-previous one holding until then) shrink the margin: `delay` = d adds the held command to the
-state. (The simulated driver integrates each period at once with the newest command, so in both
-of its modes an answer that arrives before the next period acts as d = 0; the controller checks
-with d = 0.) For
-the ISE gains at 2 kHz, q = 0: ρ = 0.992 at d = 0 and 0.25, 1.005 at d = 0.5, 1.23 at d = 0.75
-(simulated: a 1e-4 rad perturbation decays / stays / grows to 1e-2 rad in 0.4 s); the controller's
-defaults stay stable over the joint-limit box at 1 kHz for any d < 1 and at 500 Hz up to d ≈ 0.39.
+Late commands shrink the margin: `delay` = D + d periods (the command of sample k acts from
+(k + D + d)·T, the previous one holding until then) adds the commands still to act to the state.
+Real servos give fractions (the goal current written d·T after sample k); the realtime loop here
+(driver at 1 kHz, controller in another process over DDS: each command 1.5–3 ms after its state)
+gives whole periods, since the simulated driver applies a command that arrives after the next
+sample was published from the next period boundary (D = 1..3; the controller measures D and checks
+with it). For the ISE gains at 2 kHz, q = 0: ρ = 0.992 at d = 0 and 0.25, 1.005 at d = 0.5, 1.23 at
+d = 0.75 (simulated: a 1e-4 rad perturbation decays / stays / grows to 1e-2 rad in 0.4 s). The
+defaults before delays were modelled (kp 0.9514, 14.0, 48.05, 14.96, kd 0.08402, 0.7715, 0.1373,
+0.04277, built for T = 2 ms at delay 0) reach ρ = 1.17 at 1 kHz with D = 2 (1.06 at q = (0.3,
+−0.4, 0.5, 0.2)) and flail in the realtime tests; the current ones (config/controller.yaml) hold
+every pose of the joint-limit box at 1 kHz for any delay up to 3.87 periods and at 500 Hz up to
+1.68.
 
 Gains for every pose (the next pose is unknown): `workspace_inertia_bounds` gives each joint's
-smallest m_i over the joint limits, and `fallback_gains` scales a gain set per joint (same damping
-ratio, lower bandwidth) into the fraction JURY_FRACTION of the per-joint limits there, for a
-controller whose measured rate is too low for its gains. The per-joint figure ignores coupling:
-the velocity loop's eigenvalues are those of T M⁻¹ Kd, whose largest exceeds max_i kd_i T/m_i by up
-to κ = 2.26 on the OM-X (see JURY_FRACTION). The defaults (config/controller.yaml) are built the
-same way for T = 2 ms. Their ρ stays near 1 (0.997): joint 1 drives 112× more inertia stretched out
-than folded, and kd_1 < 2 m_min,1/T leaves it a slow mode there, ρ >= √(1 − kd_1 T/m_max,1); the
-margin is in the period (stable up to 1.27× longer), not in ρ.
+smallest m_i over the joint limits, and `fallback_gains` scales a gain set per joint (lower
+bandwidth, the damping ratio kept or raised) into the fraction JURY_FRACTION of the per-joint
+limits there, sized for an effective period that grows with the delay, for a controller whose
+measured rate and delay are too slow for its gains. The per-joint figure ignores coupling: the
+velocity loop's eigenvalues are those of T M⁻¹ Kd, whose largest exceeds max_i kd_i T/m_i by up
+to κ = 2.26 on the OM-X (see JURY_FRACTION). The defaults were searched per joint instead (best
+ITAE of seed 000's step with ρ < 1 at T = 1 ms, D = 0..3 and T = 2 ms, D = 0..1, also with every
+period 1.25× longer). Their ρ stays near 1 (0.9994 at worst): joint 1 drives 112× more inertia
+stretched out than folded, which leaves it a slow mode there, ρ >= ~√(1 − kd_1 T/m_max,1); the
+margin is in the period and the delay, not in ρ.
 
 Units: q rad, kp N·m/rad, kd N·m·s/rad, period s, inertia kg·m².
 """
@@ -81,9 +88,9 @@ GRAVITY_FEEDBACK_LAWS = frozenset({"pdgc", "pd_feedforward"})
 """Laws whose G(θ) term is evaluated at the measured pose (so it feeds back ∂G/∂θ)."""
 
 JURY_FRACTION = 0.35
-"""Fraction of the per-joint Jury limits that fallback gains (and the controller's defaults) keep
-to: kd T/m_min <= 2·0.35 = 0.7 and kp T <= 2·0.35·kd = 0.7 kd. Well below 1 because the joints are
-coupled: with every joint at kd_i T/m_min_i = 2f, the velocity loop's largest eigenvalue
+"""Fraction of the per-joint Jury limits that fallback gains keep to (at delay 0): kd T/m_min
+<= 2·0.35 = 0.7 and kp T <= 2·0.35·kd = 0.7 kd. Well below 1 because the joints are coupled: with
+every joint at kd_i T/m_min_i = 2f, the velocity loop's largest eigenvalue
 λ_max(T M⁻¹ Kd) reaches 2f·κ, κ = max_q λ_max(diag(m_min)^½ M⁻¹(q) diag(m_min)^½) = 2.26 for the
 OM-X (joints 2–4 folded, q3 ≈ −1.4). So f < 0.44 is needed; with every joint at the bound the
 full loop on a 17-point-a-joint grid of the limits stays stable up to a 1.01× (f = 0.44),
@@ -102,9 +109,10 @@ def _box_grid(lower, upper, points):
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(axes))
 
 
-def workspace_inertia_bounds(robot, points=9, refine=6):
+def workspace_inertia_bounds(robot, points=9, refine=6, poses=False):
     """Smallest and largest effective inertia each joint drives over the joint limits, (m_min (n,),
-    m_max (n,)) kg·m².
+    m_max (n,)) kg·m²; with poses=True also where: (m_min, m_max, q_min (n, n), q_max (n, n)),
+    row i the pose (rad) of joint i's minimum / maximum.
 
     m_i(q) = 1/(M⁻¹(q))_ii on a grid of `points` values per joint between robot.lower and
     robot.upper, then `refine` rounds of a 5-per-axis local grid (half the spacing each round)
@@ -129,12 +137,14 @@ def workspace_inertia_bounds(robot, points=9, refine=6):
         q[:, free] = x
         return effective_inertia(robot, q)
 
-    poses = _box_grid(lo, hi, points)
-    m = inertia(poses)
-    m_min, m_max = m.min(axis=0), m.max(axis=0)
+    grid = _box_grid(lo, hi, points)
+    m = inertia(grid)
+    arg_min, arg_max = m.argmin(axis=0), m.argmax(axis=0)
+    m_min, m_max = m[arg_min, np.arange(n)], m[arg_max, np.arange(n)]
+    x_min, x_max = grid[arg_min], grid[arg_max]              # (n, len(free)): where, per joint
     if refine and free.size:
         # (joint, sign, pose): sign +1 looks for the joint's minimum, −1 for its maximum
-        seeds = [(i, sign, poses[k]) for i in range(n) for sign in (1.0, -1.0)
+        seeds = [(i, sign, grid[k]) for i in range(n) for sign in (1.0, -1.0)
                  for k in np.argsort(sign * m[:, i])[:3]]
         local = _box_grid(-np.ones(free.size), np.ones(free.size), 5)
         half = (hi - lo) / (points - 1)
@@ -142,12 +152,22 @@ def workspace_inertia_bounds(robot, points=9, refine=6):
             centre = np.array([pose for _, _, pose in seeds])
             trial = np.clip(centre[:, None, :] + local * half, lo, hi)      # (S, 5**k, k)
             mt = inertia(trial.reshape(-1, free.size)).reshape(len(seeds), len(local), n)
-            m_min = np.minimum(m_min, mt.min(axis=(0, 1)))
-            m_max = np.maximum(m_max, mt.max(axis=(0, 1)))
+            flat_trial = trial.reshape(-1, free.size)
+            flat = mt.reshape(-1, n)
+            for i in range(n):
+                k_lo, k_hi = np.argmin(flat[:, i]), np.argmax(flat[:, i])
+                if flat[k_lo, i] < m_min[i]:
+                    m_min[i], x_min[i] = flat[k_lo, i], flat_trial[k_lo]
+                if flat[k_hi, i] > m_max[i]:
+                    m_max[i], x_max[i] = flat[k_hi, i], flat_trial[k_hi]
             seeds = [(i, sign, trial[s, np.argmin(sign * mt[s, :, i])])
                      for s, (i, sign, _) in enumerate(seeds)]
             half = half / 2.0
-    return m_min, m_max
+    if not poses:
+        return m_min, m_max
+    q_min, q_max = np.zeros((n, n)), np.zeros((n, n))
+    q_min[:, free], q_max[:, free] = x_min, x_max
+    return m_min, m_max, q_min, q_max
 
 
 def joint_spectral_radius(inertia, kp, kd, period):
@@ -185,19 +205,34 @@ def _zoh(a_c, b_c, tau):
     return e[..., :m, :m], e[..., :m, m:]
 
 
+def split_delay(delay):
+    """(D, d): whole periods D >= 0 and fraction 0 <= d < 1 of a command delay of `delay` periods."""
+    delay = float(delay)
+    if not (np.isfinite(delay) and delay >= 0.0):
+        raise ValueError(f"delay must be a finite number of periods >= 0, got {delay!r}")
+    whole = int(np.floor(delay))
+    return whole, delay - whole
+
+
 def loop_spectral_radius(robot, q, kp, kd, period, law="pdgc", delay=0.0):
     """Spectral radius of the exact ZOH discretisation of the closed loop linearised at pose q.
 
     See the module docstring for the model. q (n,) -> float, or a batch of poses (..., n) -> (...)
-    array (batched expm: ~40 µs a pose, ~80 µs with a delay, against 0.2–0.3 ms one at a time);
-    kp, kd (n,), period s. `delay`
-    (fraction of the period, 0 <= delay < 1): the command computed from sample k takes effect
-    `delay`·T after it (the previous command holds until then), e.g. a realtime driver whose
-    answers arrive 0.4 ms into a 1 ms period; 0 is the lockstep driver. Costs one or two
-    3n×3n expm a pose.
+    array (batched expm: ~40 µs a pose, ~80 µs with a fractional delay, against 0.2–0.3 ms one at a
+    time); kp, kd (n,), period s. `delay` (periods, >= 0; D whole periods and a fraction d): the
+    command u_k computed from sample k takes effect at (k + D + d)·T and holds until the next one
+    does, e.g. d = 0.4 for a driver whose answers arrive 0.4 ms into a 1 ms period, D = 2 for one
+    that applies a command from the period boundary after it arrived, two periods late; 0 is the
+    lockstep driver. Over period k, u_{k−D−1} acts for d·T, then u_{k−D} for (1 − d)·T:
+
+        x_{k+1} = e^{A(1−d)T} e^{A dT} x_k + e^{A(1−d)T} Γ(dT) u_{k−D−1} + Γ((1−d)T) u_{k−D},
+        Γ(τ) = ∫₀^τ e^{A s} ds B,   u_k = −K x_k,
+
+    with the state augmented by the commands still to act, (x_k, u_{k−1}, …, u_{k−L}), L = D + 1
+    (L = D when d = 0): a (2 + L)n-square loop matrix. One 3n×3n expm a pose for d = 0, two
+    otherwise; the eigenvalues of the (2 + L)n matrix cost ~10 µs a pose at L = 1, ~60 µs at L = 4.
     """
-    if not 0.0 <= delay < 1.0:
-        raise ValueError(f"delay must be a fraction of the period in [0, 1), got {delay}")
+    whole, fraction = split_delay(delay)
     q = np.asarray(q, dtype=float)
     n = q.shape[-1]
     poses = q.reshape(-1, n)
@@ -214,16 +249,30 @@ def loop_spectral_radius(robot, q, kp, kd, period, law="pdgc", delay=0.0):
         stiffness = stiffness - dgravity
     damping = np.broadcast_to(np.diag(np.asarray(kd, dtype=float)), (count, n, n))
     gain = np.concatenate([stiffness, damping], axis=-1)
-    if delay == 0.0:
-        a_d, b_d = _zoh(a_c, b_c, period)
-        loop = a_d - b_d @ gain
+    if fraction == 0.0:
+        a_d, b_now = _zoh(a_c, b_c, period)           # u_{k−D} over the whole period
+        b_late = None
     else:
-        # state (x_k, u_{k-1}): u_{k-1} holds for delay·T, then u_k = −K x_k for the rest
-        a_1, b_1 = _zoh(a_c, b_c, delay * period)
-        a_2, b_2 = _zoh(a_c, b_c, (1.0 - delay) * period)
-        top = np.concatenate([a_2 @ a_1 - b_2 @ gain, a_2 @ b_1], axis=-1)
-        bottom = np.concatenate([-gain, np.zeros((count, n, n))], axis=-1)
-        loop = np.concatenate([top, bottom], axis=-2)
+        a_1, b_1 = _zoh(a_c, b_c, fraction * period)
+        a_2, b_now = _zoh(a_c, b_c, (1.0 - fraction) * period)
+        a_d, b_late = a_2 @ a_1, a_2 @ b_1            # b_late: u_{k−D−1} over the first d·T
+    if whole == 0 and b_late is None:
+        loop = a_d - b_now @ gain
+    else:
+        # state (x_k, u_{k−1}, …, u_{k−L}); block column 1 + j holds u_{k−j}
+        held = whole + (b_late is not None)
+        size = 2 * n + held * n
+        loop = np.zeros((count, size, size))
+        if whole == 0:
+            loop[:, :2 * n, :2 * n] = a_d - b_now @ gain
+        else:
+            loop[:, :2 * n, :2 * n] = a_d
+            loop[:, :2 * n, 2 * n + (whole - 1) * n:2 * n + whole * n] = b_now
+        if b_late is not None:
+            loop[:, :2 * n, 2 * n + whole * n:] = b_late
+        loop[:, 2 * n:3 * n, :2 * n] = -gain                          # u_k = −K x_k
+        for j in range(1, held):                                     # u_{k−j} moves down one slot
+            loop[:, 2 * n + j * n:3 * n + j * n, 2 * n + (j - 1) * n:2 * n + j * n] = np.eye(n)
     radius = np.abs(np.linalg.eigvals(loop)).max(axis=-1)
     return float(radius[0]) if q.ndim == 1 else radius.reshape(q.shape[:-1])
 
@@ -234,7 +283,7 @@ class SampleRateCheck:
 
     stable: bool
     rate_hz: float
-    delay: float                    # fraction of the period before a command takes effect
+    delay: float                    # periods (whole + fraction) before a command takes effect
     spectral_radius: float          # full linearised loop
     joint_radius: np.ndarray        # (n,) per-joint double-integrator loops
     kd_t_over_m: np.ndarray         # (n,) kd T / m_eff, against 2
@@ -245,7 +294,8 @@ class SampleRateCheck:
         j = self.worst_joint
         name = joint_names[j] if joint_names is not None else f"joint {j + 1}"
         verdict = "stable" if self.stable else "UNSTABLE"
-        lag = f" with commands {self.delay:.2f} period late" if self.delay else ""
+        unit = "period" if self.delay <= 1.0 else "periods"
+        lag = f" with commands {self.delay:.2f} {unit} late" if self.delay else ""
         return (f"PD gains {verdict} at {self.rate_hz:.0f} Hz{lag}: sampled-loop spectral radius "
                 f"{self.spectral_radius:.4f} (must be < 1); worst {name}: kd·T/m_eff = "
                 f"{self.kd_t_over_m[j]:.2f} (per-joint limit 2)")
@@ -253,8 +303,8 @@ class SampleRateCheck:
 
 def check_sample_rate(robot, q, kp, kd, rate_hz, law="pdgc", delay=0.0):
     """Discrete-time stability of PD gains kp, kd (n,) at rate_hz (Hz) at pose q (n,) rad, with
-    the command taking effect `delay` periods after its sample (0: lockstep; see
-    `loop_spectral_radius`). The per-joint figures are for delay 0."""
+    the command taking effect `delay` periods after its sample (>= 0, whole periods and a
+    fraction; 0: lockstep; see `loop_spectral_radius`). The per-joint figures are for delay 0."""
     period = 1.0 / float(rate_hz)
     inertia = effective_inertia(robot, q)
     joint_radius = joint_spectral_radius(inertia, kp, kd, period)
@@ -285,23 +335,43 @@ def max_stable_period(robot, q, kp, kd, law="pdgc", period_max=0.02, tolerance=1
     return lo
 
 
-def fallback_gains(kp, kd, rate_hz, inertia_min, fraction=JURY_FRACTION):
-    """Gains (kp', kd') (n,) for a controller whose sample rate rate_hz (Hz) is too low for kp, kd.
+FALLBACK_DAMPING_LAG = 1.0
+"""fallback_gains sizes kd' for the effective period T·(1 + FALLBACK_DAMPING_LAG·delay) ..."""
+FALLBACK_STIFFNESS_LAG = 4.0
+"""... and kp'/kd' for T·(1 + FALLBACK_STIFFNESS_LAG·delay), delay in periods (see there)."""
 
-    Per joint the bandwidth is scaled down at the same damping ratio: kd' = s kd, kp' = s² kp
-    (ζ = kd / 2√(kp m) is unchanged, ω_n = √(kp/m) drops by s), with the largest s in (0, 1] that
-    keeps both per-joint Jury inequalities at `fraction` of their limits at T = 1/rate_hz:
 
-        kd' T / m_min <= 2·fraction   ⇔  s <= 2·fraction·m_min / (kd T)
-        kp' T <= 2·fraction·kd'       ⇔  s <= 2·fraction·kd / (kp T)
+def fallback_gains(kp, kd, rate_hz, inertia_min, fraction=JURY_FRACTION, delay=0.0):
+    """Gains (kp', kd') (n,) for a controller whose sample rate rate_hz (Hz), with its commands
+    acting `delay` periods late (>= 0, see `loop_spectral_radius`), is too slow for kp, kd.
 
-    (default JURY_FRACTION = 0.35: kd' T/m_min <= 0.7 against the limit 2, kp' T <= 0.7 kd'
-    against 2 kd; the margin covers the coupling the per-joint figure ignores, see the constant).
-    Joints that already satisfy both keep their gains (s = 1). inertia_min (n,) kg·m²: the
-    smallest effective inertia of each joint where the arm may go (`workspace_inertia_bounds`),
-    so that the result holds at every pose, not only the current one. kp N·m/rad (>= 0), kd
-    N·m·s/rad (> 0). Stability is for commands acting within their period (delay 0); a few numpy
-    operations (~30 µs), no model call.
+    Per joint the bandwidth is scaled down: kd' = s kd, kp' = min(s² kp, 2·fraction·kd'/T_p), with
+    the largest s in (0, 1] that keeps the damping inequality at `fraction` of its Jury limit,
+
+        kd' T_d / m_min <= 2·fraction,   T_d = T·(1 + 1.0·delay)      (FALLBACK_DAMPING_LAG)
+        kp' T_p <= 2·fraction·kd',       T_p = T·(1 + 4.0·delay)      (FALLBACK_STIFFNESS_LAG)
+
+    (T = 1/rate_hz; default JURY_FRACTION = 0.35: kd' T_d/m_min <= 0.7 against the limit 2, kp' T_p
+    <= 0.7 kd' against 2 kd; the margin covers the coupling the per-joint figure ignores, see the
+    constant). Where s² kp already meets the stiffness bound the damping ratio ζ = kd/2√(kp m) is
+    kept (ω_n = √(kp/m) drops by s); otherwise kp is cut further and the joint is more damped.
+    kd is never cut for the stiffness bound (the rule before delays were modelled did, s <= 2·
+    fraction·kd/(kp T)): with late commands pdgc's gravity compensation acts on an old pose, a
+    term ∂G/∂θ·(θ(t − τ) − θ(t)) ≈ −∂G/∂θ·τ θ̇ that takes away up to |∂G/∂θ|_ii·τ of damping
+    (OM-X: 1.03 N·m/rad·τ at joint 2, 0.46·τ at joint 3), so kd must stay above that while below
+    the damping bound, a window that closes as the lag τ grows. The two lag factors are verified
+    (tests) at 1000, 500 and 250 Hz with delay 0..4 periods at every pose of a 9³ grid of the
+    joint limits, for the defaults and seed 000's five Table III sets (also on 17³ poses; still
+    stable up to 4.5 periods at 250 Hz, 8 at 500 Hz, 10 at 1 kHz). The same-damping-ratio rule
+    sized for T·(1 + 1.5·delay) is unstable at 250 Hz with delay 4 (ρ 1.0035 for the defaults,
+    and so for any factor 1–3 tried); keeping kd as here with one factor c for both bounds works
+    there only for c ≈ 1.22–1.29. From ~15 ms of lag on (100 Hz with 1.5 periods: ρ 1.0007,
+    2 periods: 1.0057) no gains of this form hold every pose: delayed gravity compensation
+    itself destabilises the loop.
+    Joints that already satisfy both bounds keep their gains. inertia_min (n,) kg·m²: the smallest
+    effective inertia of each joint where the arm may go (`workspace_inertia_bounds`), so that
+    the result holds at every pose, not only the current one. kp N·m/rad (>= 0), kd N·m·s/rad
+    (> 0). A few numpy operations (~30 µs), no model call.
     """
     kp = np.asarray(kp, dtype=float)
     kd = np.asarray(kd, dtype=float)
@@ -312,9 +382,12 @@ def fallback_gains(kp, kd, rate_hz, inertia_min, fraction=JURY_FRACTION):
         raise ValueError(f"fraction of the Jury limits must be in (0, 1), got {fraction!r}")
     if np.any(kd <= 0.0) or np.any(kp < 0.0) or np.any(inertia_min <= 0.0):
         raise ValueError("fallback gains need kd > 0, kp >= 0 and inertia_min > 0")
+    whole, part = split_delay(delay)
+    delay = whole + part
     period = 1.0 / float(rate_hz)
-    damping_limit = 2.0 * fraction * inertia_min / (kd * period)
-    with np.errstate(divide="ignore"):
-        stiffness_limit = np.where(kp > 0.0, 2.0 * fraction * kd / (kp * period), np.inf)
-    scale = np.minimum(1.0, np.minimum(damping_limit, stiffness_limit))
-    return scale * scale * kp, scale * kd
+    damping_period = period * (1.0 + FALLBACK_DAMPING_LAG * delay)
+    stiffness_period = period * (1.0 + FALLBACK_STIFFNESS_LAG * delay)
+    scale = np.minimum(1.0, 2.0 * fraction * inertia_min / (kd * damping_period))
+    kd_fallback = scale * kd
+    kp_fallback = np.minimum(scale * scale * kp, 2.0 * fraction * kd_fallback / stiffness_period)
+    return kp_fallback, kd_fallback

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from omx_control.joint_io import JointInputError, JointOrder
+from omx_control.timing import DelayHistogram
 
 from .plant import Plant
 from .servo import HARDWARE_ERROR_BITS, MOTOR_MODELS, ConfigError, ServoBank, load_servo_params
@@ -47,7 +48,7 @@ class DriverConfig:
     rate_hz: float = 1000.0
     mode: str = "realtime"
     command_timeout_s: float = 0.5          # s; long enough that a loaded machine does not break determinism
-    substeps: int = 0                      # RK4 steps per period; 0 = auto, internal step <= 0.25 ms
+    substeps: int = 0                      # RK4 steps per period; 0 = auto, internal step <= 0.5 ms
     initial_positions: tuple = ()          # rad; () = zeros (seed 000's initial configuration)
     robot: str = "omx_x"
     payload_kg: float = 0.0
@@ -61,58 +62,23 @@ class DriverConfig:
     servo_config: str = "xm430_w350"
 
 
-AUTO_STEP_S = 0.25e-3
+AUTO_STEP_S = 0.5e-3
 #: Realtime: after a stall, at most this much simulated time (s) is integrated at once with the command in force,
 #: and the node stops earlier when its wall-clock budget is spent (CATCH_UP_BUDGET_S); the rest of the missed
 #: samples are skipped: the simulated arm does not move over them (its process was not running), and the next
 #: state is stamped with its wall-clock sample time.
 MAX_CATCH_UP_S = 0.02
 #: Realtime: wall time (s) a tick may spend catching up missed periods before it publishes (each period costs
-#: ~0.08-0.25 ms at 1 kHz, 4 substeps, depending on the machine's load): bounds the age of the state it publishes.
+#: ~0.05-0.15 ms at 1 kHz, 2 substeps, depending on the machine's load): bounds the age of the state it publishes.
 CATCH_UP_BUDGET_S = 1e-3
 
 
 def auto_substeps(rate_hz: float) -> int:
-    """Substeps for an internal RK4 step of at most 0.25 ms (4 at 1 kHz, 1 at 4 kHz): free fall then matches
-    a 0.1 ms reference to ~1e-13 rad (test_plant), far below any effect studied."""
+    """Substeps for an internal RK4 step of at most 0.5 ms (2 at 1 kHz, 1 at 4 kHz): free fall from the issue
+    pose matches a 0.1 ms reference to 1.3e-11 rad over 0.3 s (4 substeps: 8e-13; the torque is held over the
+    period, so the step only has to resolve the arm's own, slow dynamics), at half the cost of 0.25 ms steps
+    (the realtime driver's largest cost per period)."""
     return max(1, int(np.ceil(1.0 / (rate_hz * AUTO_STEP_S) - 1e-9)))
-
-
-class DelayHistogram:
-    """Delays (int ns) counted in `bin_ns` bins up to `max_ns` (later ones in the last bin), with their exact
-    count, mean and max: O(1) to add (a 1-4 kHz tick), percentiles from the cumulative counts in ~0.1 ms
-    (a ring of 120,000 samples took ~2 ms per np.percentile, with the tick waiting). Default: 2 µs bins up
-    to 50 ms. Percentiles are bin upper edges (the 2 µs resolution), clipped to the max seen; one in the last
-    (overflow) bin is the max seen."""
-
-    def __init__(self, bin_ns: int = 2_000, max_ns: int = 50_000_000):
-        self.bin_ns = int(bin_ns)
-        self.counts = np.zeros(int(max_ns) // self.bin_ns + 1, dtype=np.int64)
-        self._last = len(self.counts) - 1
-        self.count = 0
-        self.total_ns = 0
-        self.max_ns = 0
-
-    def add(self, delay_ns: int) -> None:
-        delay_ns = max(int(delay_ns), 0)
-        self.counts[min(delay_ns // self.bin_ns, self._last)] += 1
-        self.count += 1
-        self.total_ns += delay_ns
-        if delay_ns > self.max_ns:
-            self.max_ns = delay_ns
-
-    def percentiles_s(self, *qs: float) -> list:
-        """The q-th percentiles (0-100) in s (0.0 before the first delay)."""
-        if not self.count:
-            return [0.0 for _ in qs]
-        cumulative = np.cumsum(self.counts)
-        ranks = np.ceil(np.asarray(qs, dtype=float) / 100.0 * self.count).clip(1, self.count)
-        bins = np.searchsorted(cumulative, ranks)
-        return [(self.max_ns if b >= self._last else min((int(b) + 1) * self.bin_ns, self.max_ns)) * 1e-9
-                for b in bins]
-
-    def mean_s(self) -> float:
-        return self.total_ns / self.count * 1e-9 if self.count else 0.0
 
 
 class PeriodScheduler:

@@ -3,9 +3,12 @@
 Thin: parameters -> DriverConfig, messages <-> arrays, everything else in omx_sim_driver.driver.DriverCore.
 Topics: subscribes `goal_current` (A) and `goal_effort` (N·m), publishes `joint_states` (rad, rad/s,
 effort N·m = k_t × present current, stamp = sample time), `diagnostics` and, in lockstep, `clock`.
-Realtime: the period thread publishes each sample at its sample time; a command answering the newest sample
-(its stamp) gets the next period integrated at once in the command callback (DriverCore.integrate_ahead), so
-the tick only publishes; diagnostics report how long after its sample time each state was answered
+Realtime: one thread does everything. The executor waits for commands until just before the next sample time
+(run_node asks `spin_timeout_s`), the node busy-waits the last `spin_wait` and publishes the sample at its time
+(`on_spin` -> `on_tick`); a command answering the newest sample (its stamp) gets the next period integrated at
+once in the command callback (DriverCore.integrate_ahead), so the tick only publishes. (A separate period thread
+was measured here to cost the loop 7-13 % of its samples unanswered, against 1-3 %: the two threads fought for
+the GIL at 1 kHz.) Diagnostics report how long after its sample time each state was answered
 (`answer_latency_*`, measured at the command callback's entry, monotonic clock).
 Services: `~/reboot` (std_srvs/Trigger), `~/torque_enable` (std_srvs/SetBool), `~/reset_statistics`
 (std_srvs/Trigger: realtime timing and answer-latency figures count from now on).
@@ -15,7 +18,6 @@ from __future__ import annotations
 import gc
 import os
 import sys
-import threading
 import time
 
 from omx_control.nodes import runtime  # noqa: I001  (first: start-up signal cover)
@@ -56,10 +58,10 @@ class DriverNode(Node):
         self.create_timer(1.0 / self.diagnostics_rate, self.publish_diagnostics, clock=steady)
         self.scheduler = None
         self._catch_up_ns = int(CATCH_UP_BUDGET_S * 1e9)
+        self._spin_ns = int(min(self.spin_wait, 0.5 / self.core.config.rate_hz) * 1e9)
+        self.priority_status = "0 (normal scheduling)"
         self.latency = AnswerLatency(self.core.period_ns)
         self._ready = None               # realtime: the next sample's bytes, serialized when integrated ahead
-        self.loop = None
-        self.lock = threading.Lock()     # the realtime thread vs command / service callbacks
         self._published_ns = time.monotonic_ns()
         if self.core.lockstep:
             self._timeout_ns = int(self.core.config.command_timeout_s * 1e9)
@@ -69,22 +71,35 @@ class DriverNode(Node):
             self.publish_diagnostics()   # first-use costs (type support, serialisation) before the clock runs
 
     def on_spin(self) -> None:
-        """Called by run_node after every spin_once: starts the realtime clock once the executor has spun a
-        few times (its start-up holds the GIL for tens of ms, which would count as missed periods)."""
-        if self.loop is not None and self.loop.error is not None:
-            raise self.loop.error        # the period thread died: fail loudly like any callback would
-        if self.core.lockstep or self.loop is not None:
+        """Called by run_node after every spin_once. Realtime: starts the clock once the executor has spun a
+        few times (its start-up holds the GIL for tens of ms, which would count as missed periods); then, when
+        the next sample time is within `spin_wait`, busy-waits to it and publishes the sample (`on_tick`)."""
+        if self.scheduler is not None:
+            deadline = self.scheduler.next_deadline_ns
+            clock = time.monotonic_ns
+            if clock() >= deadline - self._spin_ns:
+                while clock() < deadline:
+                    pass             # busy-wait the last spin_wait: a sleep or a wait wakes ~0.1-0.2 ms late here
+                self.on_tick(clock())
+            return
+        if self.core.lockstep:
             return
         self._spins = getattr(self, "_spins", 0) + 1
         if self._spins < 3:              # the executor's first spins hold the GIL for ~20 ms
             return
         gc.collect()
         gc.freeze()                      # start-up objects out of the collector's way: shorter GIL pauses
+        self.priority_status = _set_priority(self.realtime_priority)
         self.core.start_ns = self.get_clock().now().nanoseconds   # sample k at ROS (wall) time start + k T
         self.scheduler = PeriodScheduler(self.core.period_ns, time.monotonic_ns())
         self.publish_state()
-        self.loop = RealtimeLoop(self, self.realtime_priority, min(self.spin_wait, 0.5 / self.core.config.rate_hz))
-        self.loop.start()
+
+    def spin_timeout_s(self) -> float:
+        """run_node: how long the next spin_once may wait for an event (realtime: until `spin_wait` before the
+        next sample time)."""
+        if self.scheduler is None:
+            return 0.05
+        return max(0.0, (self.scheduler.next_deadline_ns - self._spin_ns - time.monotonic_ns()) * 1e-9)
 
     def _declare_parameters(self) -> DriverConfig:
         from omx_control.model import load_robot
@@ -104,7 +119,7 @@ class DriverNode(Node):
                                       "lockstep: wait this long for the answering command, s",
                                       float_range=(1e-4, 3600.0), read_only=True),
             substeps=declare(self, "substeps", d.substeps, "RK4 steps per control period, 0 = auto (internal "
-                             "step <= 0.25 ms: 4 at 1 kHz, 1 at 4 kHz)", int_range=(0, 1000), read_only=True),
+                             "step <= 0.5 ms: 2 at 1 kHz, 1 at 4 kHz)", int_range=(0, 1000), read_only=True),
             initial_positions=tuple(declare(self, "initial_positions", [0.0] * robot.n,
                                             "initial joint positions, rad", read_only=True)),
             payload_kg=declare(self, "payload", d.payload_kg, "point mass at the end effector, kg",
@@ -158,18 +173,13 @@ class DriverNode(Node):
         self._published_ns = time.monotonic_ns()
 
     def on_tick(self, now_ns: int) -> None:
-        """Realtime (period thread): integrate the periods due at this wall-clock time, publish the newest."""
+        """Realtime: integrate the periods due at this wall-clock time, publish the newest."""
         due = self.scheduler.due(now_ns)
         if due:
-            with self.lock:
-                ready = self.core.tick(due, now_ns + self._catch_up_ns, time.monotonic_ns)
-                self.publish_state(self._ready if ready else None)
-                self._ready = None
-
-    def destroy_node(self):
-        if self.loop is not None:
-            self.loop.stop()
-        return super().destroy_node()
+            ready = self.core.tick(due, now_ns + self._catch_up_ns, time.monotonic_ns)
+            msg = self._ready if ready else self.state_message()
+            self._ready = None
+            self.state_pub.publisher.publish(msg)
 
     def on_watch(self) -> None:
         """Lockstep: no answer within command_timeout -> integrate with the last command; before the first
@@ -188,61 +198,55 @@ class DriverNode(Node):
 
     def _command(self, kind: str, sample: Sample) -> None:
         arrival_ns = time.monotonic_ns()
-        with self.lock:
-            if sample.name is None:
-                outcome = self.core.unreadable(kind, sample.frame_id)
-            else:
-                outcome = self.core.command(kind, sample.name, sample.effort, sample.stamp_ns)
-            if self.core.lockstep:
-                if outcome.answers:
-                    self.core.advance()
-                    self.publish_state()
-            elif outcome.sample is not None and self.scheduler is not None:
-                scheduled_ns = self.scheduler.start_ns + outcome.sample * self.core.period_ns
-                self.latency.answered(outcome.sample, arrival_ns - scheduled_ns)
-                if outcome.answers:
-                    self.core.integrate_ahead()
-                    self._ready = self.state_message()
+        if sample.name is None:
+            outcome = self.core.unreadable(kind, sample.frame_id)
+        else:
+            outcome = self.core.command(kind, sample.name, sample.effort, sample.stamp_ns)
+        if self.core.lockstep:
+            if outcome.answers:
+                self.core.advance()
+                self.publish_state()
+        elif outcome.sample is not None and self.scheduler is not None:
+            scheduled_ns = self.scheduler.start_ns + outcome.sample * self.core.period_ns
+            self.latency.answered(outcome.sample, arrival_ns - scheduled_ns)
+            if outcome.answers:
+                self.core.integrate_ahead()
+                self._ready = self.state_message()
         if outcome.reason is not None:
             self.warnings.note(f"goal_{kind} rejected: {outcome.reason}", outcome.detail)
 
     # --------------------------------------------------------------------------------------- services
     def on_reboot(self, _request, response):
-        with self.lock:
-            response.success, response.message = self.core.reboot()
+        response.success, response.message = self.core.reboot()
         return response
 
     def on_torque_enable(self, request, response):
-        with self.lock:
-            response.success, response.message = self.core.torque_enable(request.data)
+        response.success, response.message = self.core.torque_enable(request.data)
         return response
 
     def on_reset_statistics(self, _request, response):
         """~/reset_statistics: realtime timing and answer-latency figures count from now on (e.g. after a
         controller's start-up); lockstep: nothing to reset."""
-        with self.lock:
-            if self.scheduler is None:
-                response.success, response.message = False, "no realtime statistics (lockstep, or not started)"
-                return response
-            self.scheduler.reset_statistics()
-            self.latency.reset_statistics()
+        if self.scheduler is None:
+            response.success, response.message = False, "no realtime statistics (lockstep, or not started)"
+            return response
+        self.scheduler.reset_statistics()
+        self.latency.reset_statistics()
         response.success, response.message = True, "realtime statistics reset"
         return response
 
     # ------------------------------------------------------------------------------------ diagnostics
     def publish_diagnostics(self) -> None:
         array = DiagnosticArray()
-        with self.lock:
-            array.header.stamp = runtime.ns_to_stamp(self.core.published_stamp_ns)
-            servos, info = self.core.servo_status(), self.core.driver_status()
-        if self.scheduler is not None:       # counters read without the lock: the tick never waits for this
+        array.header.stamp = runtime.ns_to_stamp(self.core.published_stamp_ns)
+        servos, info = self.core.servo_status(), self.core.driver_status()
+        if self.scheduler is not None:
             info.update(self.scheduler.stats())
             info.update(self.latency.stats(self.scheduler.ticks + 1))   # one sample per tick + the one out
-        if self.loop is not None:
-            info["realtime_priority"] = self.loop.priority_status
-            if "refused" in self.loop.priority_status and not getattr(self, "_priority_warned", False):
+            info["realtime_priority"] = self.priority_status
+            if "refused" in self.priority_status and not getattr(self, "_priority_warned", False):
                 self._priority_warned = True
-                self.warnings.note("realtime_priority refused", self.loop.priority_status)
+                self.warnings.note("realtime_priority refused", self.priority_status)
         for servo in servos:
             status = DiagnosticStatus(name=f"{self.NODE_NAME}: {servo['joint']}", hardware_id=servo["joint"])
             if servo["hardware_error_status"]:
@@ -265,54 +269,17 @@ class DriverNode(Node):
         self.diag_pub.publish(array)
 
 
-class RealtimeLoop(threading.Thread):
-    """Realtime mode's period thread: sleeps to `spin_wait` before each period's wall-clock deadline (monotonic
-    clock), busy-waits the rest (a sleep alone wakes ~0.1 ms late here, and that lateness adds to every state's
-    age), then `node.on_tick`. With a priority > 0 it asks for SCHED_FIFO (what ros2_control's thread_priority
-    does) for itself and, one level lower, for the executor thread, so the periods keep time on a loaded
-    machine; refused -> normal scheduling, reported in diagnostics and warned once."""
-
-    def __init__(self, node: DriverNode, priority: int, spin_wait_s: float = 0.0):
-        super().__init__(name="omx_driver-realtime", daemon=True)
-        self.node = node
-        self.priority = int(priority)
-        self.spin_ns = int(spin_wait_s * 1e9)
-        self.priority_status = "0 (normal scheduling)"
-        self._halt = threading.Event()
-        self.main_tid = threading.get_native_id()
-        self.error = None
-        sys.setswitchinterval(2e-4)      # a woken period thread gets the GIL within 0.2 ms
-
-    def run(self) -> None:
-        if self.priority:
-            try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
-                # the executor thread too, one level lower: a GIL holder preempted by ordinary processes would
-                # stall the period thread (measured: ~3x fewer missed periods on a loaded machine)
-                os.sched_setscheduler(self.main_tid, os.SCHED_FIFO, os.sched_param(max(1, self.priority - 1)))
-                self.priority_status = f"{self.priority} (SCHED_FIFO; executor thread {max(1, self.priority - 1)})"
-            except (OSError, AttributeError) as exc:
-                self.priority_status = f"{self.priority} refused ({exc}): normal scheduling"
-        sched, node = self.node.scheduler, self.node
-        spin, clock = self.spin_ns, time.monotonic_ns
-        try:
-            while not self._halt.is_set():
-                deadline = sched.next_deadline_ns
-                delay = deadline - spin - clock()
-                if delay > 0:
-                    time.sleep(delay * 1e-9)
-                while clock() < deadline:
-                    pass                 # busy-wait the last spin_wait (a command arriving now waits for the
-                                         # GIL at most the 0.2 ms switch interval; measured: sleep(0) turns
-                                         # here wake later)
-                node.on_tick(clock())
-        except Exception as exc:  # noqa: BLE001 - a bug: re-raised on the executor thread by on_spin
-            self.error = exc
-
-    def stop(self) -> None:
-        self._halt.set()
-        if self.is_alive() and threading.current_thread() is not self:
-            self.join(timeout=2.0)
+def _set_priority(priority: int) -> str:
+    """Realtime mode: SCHED_FIFO at `priority` for the driver's thread (what ros2_control's thread_priority does),
+    so the periods keep time on a loaded machine; 0 = normal scheduling. Refused (no CAP_SYS_NICE) -> normal
+    scheduling. Returns the status for diagnostics (warned once there when refused)."""
+    if not priority:
+        return "0 (normal scheduling)"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+    except (OSError, AttributeError) as exc:
+        return f"{priority} refused ({exc}): normal scheduling"
+    return f"{priority} (SCHED_FIFO)"
 
 
 def main(args=None) -> None:

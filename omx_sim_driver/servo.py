@@ -509,7 +509,7 @@ class ServoBank:
         if self.bus_watchdog:
             self.since_goal_s = np.where(self.watchdog_armed, self.since_goal_s + dt_s, 0.0)
             trip = self.watchdog_armed & ~self.watchdog_tripped & (self.since_goal_s >= self.watchdog_window_s - _TIME_EPS)
-            if np.any(trip):
+            if trip.any():
                 self.watchdog_tripped |= trip
                 self.goal_current_a = np.where(trip, 0.0, self.goal_current_a)
                 if self.motor_model == "ideal":      # the ideal motor follows its goal at once
@@ -517,7 +517,7 @@ class ServoBank:
         at_limit = self.output_enabled & (np.abs(self.goal_current_a) >= self.current_limit_a * (1.0 - 1e-9))
         self.at_limit_s = np.where(at_limit, self.at_limit_s + dt_s, 0.0)
         over = self.at_limit_s >= self.overload_time_s - _TIME_EPS
-        if np.any(over):
+        if over.any():
             self.hardware_error = np.where(over, self.hardware_error | np.uint8(1 << OVERLOAD_BIT),
                                            self.hardware_error).astype(np.uint8)
             self.at_limit_s = np.where(over, 0.0, self.at_limit_s)

@@ -232,13 +232,15 @@ def launch(tmp_path: Path) -> Iterator[Callable[..., Proc]]:
 
 # --------------------------------------------------------------------------- probe node
 class Probe:
-    """An rclpy node in its own Context, spun by a background thread (SingleThreadedExecutor).
+    """An rclpy node in its own Context, spun by a background thread (SingleThreadedExecutor, or the
+    EventsExecutor with ``executor="events"``). ``poll_period`` (s): instead of waiting for each message, the
+    thread wakes every poll_period and handles what is ready (a light observer of a 1 kHz loop).
 
     Everything it receives is appended to plain lists by the executor thread; the test thread
     reads them and waits with `wait_until`.
     """
 
-    def __init__(self, name: str = "probe", executor: str = "single") -> None:
+    def __init__(self, name: str = "probe", executor: str = "single", poll_period: Optional[float] = None) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -253,13 +255,20 @@ class Probe:
         else:
             self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self.poll_period = poll_period
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name=f"{name}-spin", daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
         while not self._stop.is_set() and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.02)
+            if self.poll_period is None:
+                self.executor.spin_once(timeout_sec=0.02)
+                continue
+            # a light observer: wake every poll_period, handle what is ready (keep-last readers hold the newest)
+            self._stop.wait(self.poll_period)
+            for _ in range(20):
+                self.executor.spin_once(timeout_sec=0.0)
 
     @staticmethod
     def qos(depth: int = 100, *, latched: bool = False) -> Any:
@@ -290,7 +299,7 @@ class Probe:
         return self.node.create_subscription(msg_type, topic, callback, self.qos(depth))
 
     @staticmethod
-    def wait_until(predicate: Callable[[], bool], timeout: float = 10.0, interval: float = 0.002) -> bool:
+    def wait_until(predicate: Callable[[], bool], timeout: float = 10.0, interval: float = 0.005) -> bool:
         """Poll ``predicate`` until True (→ True) or ``timeout`` s (→ False)."""
         deadline = time.monotonic() + timeout
         while True:

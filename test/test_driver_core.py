@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from omx_sim_driver.driver import STALE, AnswerLatency, DelayHistogram, DriverConfig, DriverCore, PeriodScheduler
+from omx_control.timing import DelayHistogram
+from omx_sim_driver.driver import STALE, AnswerLatency, DriverConfig, DriverCore, PeriodScheduler
 from omx_sim_driver.servo import ConfigError
 
 NAMES = ["joint1", "joint2", "joint3", "joint4"]
@@ -239,8 +240,8 @@ def test_joints_parameter_matches_the_robot_names_by_name_or_renames_in_order():
     assert renamed.servos.goal_current_a == pytest.approx([0.1, 0.2, 0.3, 0.4])
 
 
-def test_auto_substeps_keep_the_internal_step_at_most_0_25_ms():
+def test_auto_substeps_keep_the_internal_step_at_most_0_5_ms():
     from omx_sim_driver.driver import auto_substeps
-    assert [auto_substeps(r) for r in (1000.0, 4000.0, 500.0, 3000.0, 10000.0)] == [4, 1, 8, 2, 1]
-    assert lockstep_core(rate_hz=1000.0).plant.substeps == 4
+    assert [auto_substeps(r) for r in (1000.0, 4000.0, 500.0, 1500.0, 3000.0, 10000.0)] == [2, 1, 4, 2, 1, 1]
+    assert lockstep_core(rate_hz=1000.0).plant.substeps == 2
     assert lockstep_core(rate_hz=1000.0, substeps=7).plant.substeps == 7

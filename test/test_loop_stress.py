@@ -52,9 +52,10 @@ def test_flood_of_malformed_messages_on_every_input_keeps_the_loop(tmp_path, loa
         assert loop.reached(HOLD), loop.logs()
         target = HOLD
         for trial in range(2):
-            loop.reset_statistics()
-            t0 = loop.now_ns()
-            summary = loop.flood(duration=1.0, rate=100.0)
+            start = {}
+            summary = loop.flood(duration=1.0, rate=100.0,
+                                 on_start=lambda: (loop.reset_statistics(), start.update(t0=loop.now_ns())))
+            t0 = start["t0"]
             t1 = loop.now_ns()
             bus = loop.fresh_bus(t1)
             deviation = loop.hold_deviation(target, t0, t1)

@@ -43,7 +43,6 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from omx_control import laws, stability
@@ -51,8 +50,9 @@ from omx_control.config import config_path
 from omx_control.errors import ConfigError
 from omx_control.joint_io import JointInputError, JointOrder
 from omx_control.model import load_robot
-from omx_control.nodes.wire import FIELDS, MAX_MESSAGE_BYTES
+from omx_control.nodes.wire import FIELDS, Sample
 from omx_control.references import ReferenceSchedule
+from omx_control.timing import DelayHistogram
 
 try:  # seed 001 eq. 23 bound (lead's module)
     from omx_control.model.gain_bounds import proportional_gain_bounds
@@ -67,6 +67,12 @@ RATE_WINDOW = 256          # answered stamps kept to measure the sample rate
 RATE_SPAN_NS = 200_000_000  # the rate: median stamp step over the last 0.2 s of samples (>= 16 steps)
 RATE_SETTLE_NS = 500_000_000  # no verdict on the rate before 0.5 s of answering (start-up, resume)
 RATE_CHANGE = 0.25         # a rate differing by more than this fraction from the judged one is a change
+WORSE_CHECKS = 2           # housekeeping checks (0.1 s each) in a row that must see slower timing to act on it
+BETTER_CHECKS = 10         # ... and faster timing before the configured gains come back
+ECHO_RING = 16             # commands remembered to find which one a state's effort reports
+ECHO_EVERY = 4             # match every 4th state (~5 µs each)
+ECHO_TOLERANCE = 1e-9      # N·m (+ the same relative): the driver's effort = k_t × (u / k_t)
+ECHO_MIN = 16              # matched lags per delay measurement
 MAX_POSE_BYTES = 1024      # a PoseStamped is ~90 bytes + its frame_id
 MAX_TRAJECTORY_BYTES = 256 * 1024  # ~1600 points of 4 joints with positions, velocities, accelerations
 CONTROLLER_NAME = "pdgc_controller"
@@ -194,13 +200,19 @@ class Controller(Node):
         self._pending_goal = None      # goal received before the first sample
         self._events = []              # log lines recorded in the tick, written by the timer
         self._clock = self.get_clock()
+        self.ages = DelayHistogram()        # age of the answered states (now − stamp), since diagnostics
         self._stamps = np.zeros(RATE_WINDOW, dtype=np.int64)
         self._stamp_count = 0
         self._answering_since_ns = None  # stamp of the first answer after start-up or a resume
-        self._rate_checked = None      # rate (Hz) of the last stability check
-        self._rate_candidate = None    # a changed rate seen once: acted on when the next check confirms it
+        self._judged = None            # (rate Hz, delay periods) of the last stability verdict
+        self._candidate, self._candidate_checks = None, 0   # changed timing, and how many checks saw it
         self._rate_measured = None
+        self._delay_measured = None
         self._stable_verdict = None
+        # the command each state's effort reports (the current in force over the period before it): its lag
+        self._u_ring = np.full((ECHO_RING, len(self.names)), np.inf)
+        self._u_stamps = np.zeros(ECHO_RING, dtype=np.int64)
+        self.lags_recent = DelayHistogram()  # state stamp − stamp of the state its command answered
 
         # the 1-4 kHz topics as CDR bytes (runtime.JointStatePublisher / subscribe_joint_states)
         self.pub_current = runtime.JointStatePublisher(self, "goal_current", self.names, ("effort",),
@@ -213,8 +225,8 @@ class Controller(Node):
                                                      runtime.SENSOR_QOS, self.names, newest_only=True)
         # GOAL_QOS (reliable, volatile) matches volatile publishers (ros2 topic pub, user code)
         # as well as latched ones (omx_goal); read as bytes, size-checked before they are parsed
+        runtime.subscribe_joint_states(self, "goal", self.on_goal, runtime.GOAL_QOS, self.names, ("position",))
         for msg_type, topic, callback, max_bytes in (
-                (JointState, "goal", self.on_goal, MAX_MESSAGE_BYTES),
                 (PoseStamped, "goal_pose", self.on_goal_pose, MAX_POSE_BYTES),
                 (JointTrajectory, "trajectory", self.on_trajectory, MAX_TRAJECTORY_BYTES)):
             runtime.subscribe_bounded(self, msg_type, topic, callback, runtime.GOAL_QOS, max_bytes,
@@ -296,8 +308,11 @@ class Controller(Node):
             return False
         sec, nanosec = sample.sec, sample.nanosec
         stamp_ns = sec * 1_000_000_000 + nanosec
-        if not self._fresh(q, stamp_ns):
+        age_ns = self._now_ns() - stamp_ns
+        if not self._fresh(q, stamp_ns, age_ns):
             return True
+        if self._stamp_count % ECHO_EVERY == 0 and self._stamp_count:
+            self._match_effort(sample, stamp_ns)
         t = (stamp_ns - self._epoch_ns) * 1e-9
         qd, dqd, ddqd = self.schedule.sample(t)
         u = laws.saturate(self.law(self.robot, q, dq, qd, dqd, ddqd, self.kp, self.kd),
@@ -308,9 +323,36 @@ class Controller(Node):
             self.pub_effort.publish(sec, nanosec, u)
         self.pub_reference.publish(sec, nanosec, qd, dqd, u)
         self._t_last, self._q_last = t, q
-        self._stamps[self._stamp_count % RATE_WINDOW] = stamp_ns
-        self._stamp_count += 1
+        self._record(stamp_ns, age_ns, u)
         return True
+
+    def _record(self, stamp_ns, age_ns, u):
+        """Bookkeeping of an answered sample: its stamp (the rate), its age (diagnostics), the command
+        (which one a later state's effort reports: the delay)."""
+        count = self._stamp_count
+        self._stamps[count % RATE_WINDOW] = stamp_ns
+        self._u_ring[count % ECHO_RING] = u
+        self._u_stamps[count % ECHO_RING] = stamp_ns
+        self._stamp_count = count + 1
+        if self._stamp_check:
+            self.ages.add(age_ns)
+
+    def _match_effort(self, sample, stamp_ns):
+        """How late do our commands act? A state's effort is the torque in force over the period before it
+        (the driver: k_t × present current): the remembered command it equals tells which state that command
+        answered, so lag = this stamp − that stamp (one period when a command acts at once). Only exact
+        matches count (the simulated ideal servo); quantised, lagging or measured currents give none, and the
+        delay stays unknown (judged as none)."""
+        try:
+            effort = self.order.order_optional(sample.name, sample.effort, field="effort")
+        except JointInputError:
+            return
+        if effort is None:
+            return
+        error = np.abs(self._u_ring - effort).max(axis=1)
+        best = int(np.argmin(error))
+        if error[best] <= ECHO_TOLERANCE * (1.0 + np.abs(effort).max()):
+            self.lags_recent.add(stamp_ns - int(self._u_stamps[best]))
 
     def _warm_up(self):
         """Run the tick's computations once (every law's kernels, saturation, the wire encoders) so that the
@@ -323,8 +365,14 @@ class Controller(Node):
         for publisher, values in ((self.pub_current, (u,)), (self.pub_effort, (u,)),
                                   (self.pub_reference, (q, zero, u))):
             publisher.serialize(0, 0, *values)
+        self._u_ring[0] = u
+        self._match_effort(Sample(0, 0, "", self.names, q, zero, u), 0)   # (its lag is not kept)
+        self.lags_recent = DelayHistogram()
+        # the first verdict on the rate (scipy's expm and eig, first calls ~10 ms) is paid here, not in the loop
+        stability.check_sample_rate(self.robot, q, self.kp, self.kd, 1000.0, law=self.law_name, delay=1.5)
+        self._u_ring[0] = np.inf
 
-    def _fresh(self, q, stamp_ns):
+    def _fresh(self, q, stamp_ns, age_ns):
         """Bookkeeping of one valid sample: False if it is stale (not to be answered). The first
         sample starts the clock and the hold. The first fresh one after stale ones holds its own
         position (bumpless resume: the arm ran without our commands for more than stale_timeout of
@@ -335,7 +383,7 @@ class Controller(Node):
         if self._epoch_ns is None:
             self._start(q, stamp_ns)
             return True
-        if self._stamp_check and self._now_ns() - stamp_ns > self.stale_timeout_ns:
+        if self._stamp_check and age_ns > self.stale_timeout_ns:
             self.stale_samples += 1
             if not self._stale:
                 self._stale, self._stale_since = True, self._last_arrival
@@ -410,9 +458,16 @@ class Controller(Node):
         (a flood of bad goals costs a dict update each)."""
         self.warnings.log_now(f"{topic} refused", f"{reason}; keeping the current goal")
 
-    def on_goal(self, msg):
+    def on_goal(self, sample):
+        """A `goal` JointState (runtime.Sample: read as bytes like joint_states, within the wire limits)."""
         try:
-            q_goal = self.order.order(msg.name, msg.position, field="position",
+            if sample.name is None:
+                raise ValueError(f"unreadable bytes ({sample.frame_id})")
+            for field in ("velocity", "effort"):      # JointState: every field empty or one value per name
+                size = len(getattr(sample, field))
+                if size not in (0, len(sample.name)):
+                    raise ValueError(f"{field}: {size} values for {len(sample.name)} names")
+            q_goal = self.order.order(sample.name, sample.position, field="position",
                                       limit=POSITION_LIMIT)
             self.schedule.check_limits(q_goal, "goal")
         except ValueError as exc:
@@ -492,32 +547,44 @@ class Controller(Node):
         self._judge_rate()
 
     def _judge_rate(self):
-        """Stability of the gains at the measured sample rate (housekeeping): judged at the first steady
-        rate, after a gain / law change, and when the rate changed by more than RATE_CHANGE in two checks
-        in a row (0.1 s apart: a steady window, not a burst). Unstable -> fallback gains (logged once);
-        stable again -> the configured gains (logged once)."""
+        """Stability of the gains at the loop's measured timing (housekeeping, 10 Hz): the answered rate and
+        how many periods late the commands act (`measured_delay`). Judged at the first steady measurement,
+        after a gain / law change, and when the timing changed (rate by more than RATE_CHANGE, or the delay
+        in whole periods) in WORSE_CHECKS checks in a row for slower timing, BETTER_CHECKS for faster: a
+        steady window, not a burst. Unstable -> fallback gains (logged once); stable again -> the configured
+        gains (logged once)."""
         rate = self._rate_measured = self.measured_rate()
+        delay = self._delay_measured = self.measured_delay(rate)
         if rate is None or self._q_last is None:
             return
+        timing = (rate, 0 if delay is None else delay)
         if not self._check_pending:
-            if abs(rate - self._rate_checked) <= RATE_CHANGE * self._rate_checked:
-                self._rate_candidate = None
+            judged_rate, judged_delay = self._judged
+            slower = rate < (1.0 - RATE_CHANGE) * judged_rate or timing[1] > judged_delay
+            faster = rate > (1.0 + RATE_CHANGE) * judged_rate or timing[1] < judged_delay
+            if not (slower or faster):
+                self._candidate, self._candidate_checks = None, 0
                 return
-            if self._rate_candidate is None or abs(rate - self._rate_candidate) > RATE_CHANGE * rate:
-                self._rate_candidate = rate           # seen once: confirm at the next check
+            self._candidate_checks = self._candidate_checks + 1 if self._candidate == (slower, faster) else 1
+            self._candidate = (slower, faster)
+            if self._candidate_checks < (WORSE_CHECKS if slower else BETTER_CHECKS):
                 return
-        self._rate_candidate = None
+        self._candidate, self._candidate_checks = None, 0
         pending, self._check_pending = self._check_pending, False
-        self._rate_checked = rate
+        self._judged = timing
+        self._verdict(rate, timing[1], pending)
+
+    def _verdict(self, rate, delay, pending):
+        """Check the configured gains at (rate, delay) at the current pose and act on the result."""
         check = stability.check_sample_rate(self.robot, self._q_last, self.kp_configured, self.kd_configured,
-                                            rate, law=self.law_name)
+                                            rate, law=self.law_name, delay=delay)
         text = check.message(self.names) + f" (at pose {np.round(self._q_last, 3).tolist()} rad)"
         flipped = check.stable != self._stable_verdict
         self._stable_verdict = check.stable
         if check.stable:
             if self._fallback is not None:
                 self.kp, self.kd, self._fallback = self.kp_configured, self.kd_configured, None
-                self.get_logger().info(f"answered rate {rate:.0f} Hz: {text}: back to the configured gains")
+                self.get_logger().info(f"{text}: back to the configured gains")
             elif pending or flipped:
                 self.get_logger().info(text)
             return
@@ -526,15 +593,29 @@ class Controller(Node):
                 self.get_logger().warning(text + ": the arm will oscillate; raise the driver rate or lower kd "
                                                  "(fallback_gains is off)")
             return
-        kp, kd = stability.fallback_gains(self.kp_configured, self.kd_configured, rate, self.inertia_min)
-        fallback = stability.check_sample_rate(self.robot, self._q_last, kp, kd, rate, law=self.law_name)
+        kp, kd = stability.fallback_gains(self.kp_configured, self.kd_configured, rate, self.inertia_min,
+                                          delay=delay)
+        fallback = stability.check_sample_rate(self.robot, self._q_last, kp, kd, rate, law=self.law_name,
+                                               delay=delay)
         self.kp, self.kd = kp, kd
-        self._fallback = (rate, fallback.spectral_radius)
+        self._fallback = (rate, delay, fallback.spectral_radius)
         self.fallback_switches += 1
         self.get_logger().warning(
-            f"answered rate {rate:.0f} Hz: {text}: switched to fallback gains kp {np.round(kp, 4).tolist()}, "
-            f"kd {np.round(kd, 4).tolist()} (same damping ratio, lower bandwidth; spectral radius "
-            f"{fallback.spectral_radius:.4f} here) until the rate allows the configured gains")
+            f"{text}: switched to fallback gains kp {np.round(kp, 4).tolist()}, kd {np.round(kd, 4).tolist()} "
+            f"(same damping ratio, lower bandwidth; spectral radius {fallback.spectral_radius:.4f} here) until "
+            "the loop's timing allows the configured gains")
+
+    def measured_delay(self, rate):
+        """Whole periods (at `rate`) the commands act late: the 90th percentile of the lags `_match_effort`
+        found since the last measurement (at least ECHO_MIN of them: ~0.1 s at 1 kHz), minus the one period a
+        command takes at best; the previous measurement until there are enough; None when no state's effort
+        ever matched a command (a driver whose effort is not the commanded torque: judged as no delay)."""
+        lags = self.lags_recent
+        if rate is None or lags.count < ECHO_MIN:
+            return self._delay_measured
+        self.lags_recent = DelayHistogram()
+        (p90,) = lags.percentiles_s(90)
+        return max(0, int(round(p90 * rate)) - 1)
 
     def measured_rate(self):
         """Rate (Hz) of the answered samples: the median stamp step over the last RATE_SPAN_NS of sample time
@@ -564,7 +645,7 @@ class Controller(Node):
         elif self._fallback is not None:
             status.level = DiagnosticStatus.WARN
             status.message = (f"fallback gains: configured gains unstable at the answered rate "
-                              f"{self._fallback[0]:.0f} Hz")
+                              f"{self._fallback[0]:.0f} Hz with commands {self._fallback[1]} periods late")
         elif self._epoch_ns is None:
             status.level, status.message = DiagnosticStatus.OK, "waiting for joint_states"
         else:
@@ -573,12 +654,17 @@ class Controller(Node):
             "answered_states": self.answered_count, "skipped_states": self.states.skipped,
             "bad_states": self.bad_states, "stale_states": self.stale_samples, "stale": self._stale,
             "answered_rate_hz": "unknown" if rate is None else f"{rate:.1f}",
+            "command_delay_periods": "unknown" if self._delay_measured is None else self._delay_measured,
+            **{f"state_age_{name}_ms": f"{1e3 * value:.3f}" for name, value in
+               zip(("p50", "p90", "p99"), self.ages.percentiles_s(50, 90, 99))},
+            "state_age_max_ms": f"{self.ages.max_ns * 1e-6:.3f}",
             "gains": "configured" if self._fallback is None else "fallback", "fallback_switches":
             self.fallback_switches, "kp": np.round(self.kp, 6).tolist(), "kd": np.round(self.kd, 6).tolist(),
             "control_law": self.law_name, "command_interface": self.interface,
         }
         values.update(sorted(self.warnings.totals.items()))      # refusals and bad input, by reason
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        self.ages = DelayHistogram()
         array = DiagnosticArray(status=[status])
         array.header.stamp = self._clock.now().to_msg()
         self.diagnostics_pub.publish(array)

@@ -195,7 +195,9 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
         name: program name of the error line; default ``factory.NODE_NAME``, else argv[0]'s stem.
         spin_timeout: s, the ``spin_once`` timeout = worst-case latency of a stop request.
         spin_hook: called after every ``spin_once`` (default: the node's ``on_spin`` method if it
-            has one) — for work between callbacks, e.g. a lockstep driver integrating a period.
+            has one) — for work between callbacks, e.g. a realtime driver publishing a sample on time.
+    A node with a ``spin_timeout_s()`` method shortens each ``spin_once`` wait to what it returns (s), e.g.
+    until its next sample time.
     Returns:
         0 after a clean stop (signal, or ``request_exit()``), the code given to `request_exit`,
         2 on ConfigError / invalid parameter / bad ``--ros-args`` (one line on stderr, no traceback).
@@ -230,8 +232,9 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
             _state.phase = _STOPPING
             print(f"{program}: error: {_reason(exc, initialised)}", file=sys.stderr, flush=True)
             return 2
+        timeout = getattr(node, "spin_timeout_s", None)
         while not _state.stop_requested:
-            exe.spin_once(timeout_sec=spin_timeout)
+            exe.spin_once(timeout_sec=spin_timeout if timeout is None else min(spin_timeout, timeout()))
             if hook is not None:
                 hook()
         return _state.exit_code
@@ -742,16 +745,20 @@ class ThrottledWarnings:
         self._emit(f"{reason}: {detail}" if detail else reason)
 
     def flush(self) -> None:
-        """Log every reason noted since the last flush (called by the timer; callable directly)."""
+        """Log every reason noted since the last flush, in one log call (a flood of many kinds of bad input
+        costs one line a period, not one per kind: each rclpy log call holds the executor ~0.3 ms).
+        Called by the timer; callable directly."""
         if not self._counts:
             return
         counts, self._counts = self._counts, {}
         details, self._details = self._details, {}
+        lines = []
         for reason, count in counts.items():
             self.totals[reason] = self.totals.get(reason, 0) + count
             detail = details.get(reason)
             text = f"{reason}: {detail}" if detail else reason
-            self._emit(f"{text} ({count} time{'s' if count != 1 else ''} in the last {self.period:g} s)")
+            lines.append(f"{text} ({count} time{'s' if count != 1 else ''} in the last {self.period:g} s)")
+        self._emit("\n".join(lines))
 
     def _emit(self, line: str) -> None:
         # one call site per severity: rclpy refuses a call site whose severity changes

@@ -5,7 +5,8 @@
 Per topic, `--rate` messages/s for `--duration` s, cycling through that topic's malformed kinds (below); the
 messages are serialized once up front and published as bytes, so the flood process itself costs little.
 Nothing it sends is a usable message: each kind must be refused by the node that reads it. It waits until
-every topic has a subscriber, prints ``flood: start`` and, when done, one JSON line ``flood: {...}`` with the
+every topic has a subscriber (with --go-on-stdin it then prints ``flood: ready`` and waits for a line on
+stdin), prints ``flood: start`` and, when done, one JSON line ``flood: {...}`` with the
 count sent per topic and kind, then exits 0.
 
 Kinds (JointState topics: joint_states, goal_current, goal_effort, goal): NaN / inf values, an unknown, a
@@ -151,6 +152,9 @@ def main(argv=None):
     parser.add_argument("--duration", type=float, default=1.0, help="seconds of flood (default 1)")
     parser.add_argument("--topics", nargs="+", default=list(TOPICS), choices=TOPICS)
     parser.add_argument("--wait", type=float, default=30.0, help="s to wait for the subscribers (default 30)")
+    parser.add_argument("--go-on-stdin", action="store_true",
+                        help="once matched, print 'flood: ready' and wait for a line on stdin before flooding "
+                             "(so that a measurement leaves out this process's own start-up)")
     args = parser.parse_args(argv)
 
     import rclpy
@@ -172,6 +176,9 @@ def main(argv=None):
         time.sleep(0.01)
     cycles = {topic: [(kind, data) for t, kind, data in plan if t == topic] for topic in args.topics}
     sent = Counter()
+    if args.go_on_stdin:
+        print("flood: ready", flush=True)
+        sys.stdin.readline()
     print("flood: start", flush=True)
     period = 1.0 / args.rate
     start = time.monotonic()

@@ -33,8 +33,10 @@ from conftest import BIN, REPO, Probe, Proc
 from omx_control.nodes.wire import JointStateWire
 
 NAMES = ["joint1", "joint2", "joint3", "joint4"]
-HOLD = np.array([0.3, -0.4, 0.5, 0.2])        # rad: away from the stops, gravity loads joints 2-4
-GOAL = np.array([-0.4, 0.2, -0.3, 0.6])
+# rad: seed 000's π/4 goal pose (gravity loads joints 2-4) and a move of 0.3-0.5 rad per joint from it; the
+# default gains settle such moves within 1e-3 rad in ~0.6-0.7 s with commands 1-3 periods late (simulated)
+HOLD = np.array([np.pi / 4, -np.pi / 4, -np.pi / 4, -np.pi / 4])
+GOAL = np.array([0.3, -0.5, -0.5, -0.6])
 DRIVER_YAML = REPO / "config" / "driver.yaml"
 CONTROLLER_YAML = REPO / "config" / "controller.yaml"
 FLOOD = REPO / "test" / "helpers" / "flood.py"
@@ -57,12 +59,19 @@ class RealtimeLoop:
     """Driver + controller as a user starts them, and a probe watching from outside."""
 
     def __init__(self, workdir: Path, driver_args=(), controller_args=(), controller_delay=0.5,
-                 start_controller=True):
+                 start_controller=True, observe="every"):
+        """observe: "every" state as it arrives (state ages), or "sampled": the newest state every 10 ms
+        (best effort, keep-last 1; hold deviations), which loads the 2-core machine far less: a 1 kHz
+        observer measured here doubled the loop's unanswered samples."""
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.procs: list[Proc] = []
         self.driver = self.controller = None
-        self.probe = Probe("loop_probe", executor="events")
+        if observe not in ("every", "sampled"):
+            raise ValueError(f"observe {observe!r}: expected 'every' or 'sampled'")
+        self.observe = observe
+        self.probe = Probe("loop_probe", executor="events") if observe == "every" else \
+            Probe("loop_probe", poll_period=0.01)
         try:
             self._setup()
             self.driver = self.start_driver(driver_args)
@@ -97,7 +106,9 @@ class RealtimeLoop:
                 return
             self.states.append((arrival, s.stamp_ns, s.position.copy(), s.effort.copy()))
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        self._state_sub = node.create_subscription(JointState, "joint_states", on_state, qos, raw=True)
+        state_qos = qos if self.observe == "every" else \
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self._state_sub = node.create_subscription(JointState, "joint_states", on_state, state_qos, raw=True)
         self.diagnostics = self.probe.collect("diagnostics", DiagnosticArray, 1000)
         self.goal_pub = node.create_publisher(JointState, "goal", qos)
 
@@ -211,15 +222,32 @@ class RealtimeLoop:
         assert self.probe.wait_until(future.done, 10.0) and future.result().success
         self.probe.node.destroy_client(client)
 
-    def flood(self, duration=1.0, rate=100.0, topics=None):
-        """Run test/helpers/flood.py to completion; its summary (messages sent per topic and kind)."""
-        argv = [sys.executable, FLOOD, "--duration", duration, "--rate", rate]
+    def flood(self, duration=1.0, rate=100.0, topics=None, on_start=None):
+        """Run test/helpers/flood.py: its process starts and matches first (its start-up costs a core for
+        ~1 s here: not part of the flood), then `on_start()` (e.g. reset the statistics) and the flood itself.
+        Returns its summary (messages sent per topic and kind)."""
+        argv = [sys.executable, str(FLOOD), "--duration", str(duration), "--rate", str(rate), "--go-on-stdin"]
         if topics:
             argv += ["--topics", *topics]
-        proc = self._launch("flood", argv)
-        code = proc.wait(60.0 + duration)
-        assert code == 0, proc.stderr[-2000:]
-        line = [x for x in proc.stdout.splitlines() if x.startswith("flood: {")][-1]
+        out = open(self.workdir / f"flood_{time.time_ns()}.log", "w+")
+        proc = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=out, text=True,
+                                env=dict(os.environ, PYTHONUNBUFFERED="1"), start_new_session=True)
+        try:
+            line = proc.stdout.readline()
+            assert line.startswith("flood: ready"), (line, out.seek(0) or out.read()[-2000:])
+            time.sleep(0.5)                      # the flood process idle, the loop settled
+            if on_start is not None:
+                on_start()
+            proc.stdin.write("go\n")
+            proc.stdin.flush()
+            stdout, _ = proc.communicate(timeout=60.0 + duration)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            out.close()
+        assert proc.returncode == 0, stdout
+        line = [x for x in stdout.splitlines() if x.startswith("flood: {")][-1]
         return json.loads(line[len("flood: "):])
 
     def logs(self):

@@ -1,0 +1,155 @@
+"""The realtime loop under stress, repeated (issue 11): malformed floods and start-ups, idle and busy.
+
+    .venv/bin/python bench/bench_loop_stress.py [--trials 5] [--startups 30] [--loads idle busy]
+
+The loop as a user starts it (test/helpers/loop_harness.py): `omx_driver --params-file config/driver.yaml`
+(realtime 1 kHz), 0.5 s later `omx_controller --params-file config/controller.yaml`; "busy" = one CPU-bound
+process beside them. Figures come from the driver's diagnostics (answered samples, unanswered fraction,
+missed periods), the controller's (skipped states, gains in use, measured command delay) and the states an
+outside subscriber receives (hold deviation, state age).
+
+Floods: per load, one loop; the arm holds a pose; `--trials` times a 1 s window without flood (the baseline,
+same run) and a 1 s flood of malformed messages on every input topic (test/helpers/flood.py, 100/s per
+topic), each followed by a goal that must be reached within 1e-3 rad in 2 s. Prints each window and the
+worst case per column. Start-ups: `--startups` fresh loops per load: first answer latency, state age p99
+over 2 s after "ready", error 2 s after a goal, and whether the controller warned about its rate.
+Targets (issue 11): >= 99 % answered, hold within 1e-3 rad, goals reached, state age <= 5 ms, first answer
+within one period, no rate warnings.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(REPO / "test"), str(REPO)]
+
+import numpy as np  # noqa: E402
+
+from helpers.loop_harness import GOAL, HOLD, RealtimeLoop, cpu_hog  # noqa: E402  (conftest: ROS domain)
+
+
+def window(loop, flood, target):
+    """One 1 s window (flood or not) while the arm holds `target`: the figures of that window."""
+    start = {}
+
+    def begin():
+        start["before"] = loop.loop_status()
+        loop.reset_statistics()
+        start["t0"] = loop.now_ns()
+    if flood:
+        summary = loop.flood(duration=1.0, rate=100.0, on_start=begin)
+    else:
+        begin()
+        time.sleep(1.0)
+        summary = {"messages": 0}
+    before, t0 = start["before"], start["t0"]
+    t1 = loop.now_ns()
+    bus = loop.fresh_bus(t1)
+    after = loop.loop_status()
+    seconds = (int(bus["ticks"]) + int(bus["missed_periods"])) / 1000.0
+    return {"messages": summary["messages"],
+            "answered %": 100.0 * (1.0 - float(bus["unanswered_fraction"])),
+            "skipped": int(after.get("skipped_states", 0)) - int(before.get("skipped_states", 0)),
+            "deviation rad": loop.hold_deviation(target, t0, t1),
+            "rate Hz": int(bus["answered_samples"]) / seconds if seconds else 0.0,
+            "missed": int(bus["missed_periods"]),
+            "latency p99 ms": 1e3 * float(bus["answer_latency_p99_s"]),
+            "delay": after.get("command_delay_periods", "?"), "gains": after.get("gains", "?")}
+
+
+def floods(load, trials, workdir):
+    loop = RealtimeLoop(workdir)
+    rows = {"baseline": [], "flood": []}
+    missed_goals = 0
+    try:
+        loop.wait_answering()
+        target = HOLD
+        if not loop.reached(target):
+            missed_goals += 1
+        for trial in range(trials):
+            for kind in ("baseline", "flood"):
+                row = window(loop, kind == "flood", target)
+                rows[kind].append(row)
+                print(f"  {load:4s} {kind:8s} {trial}: " + ", ".join(
+                    f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()), flush=True)
+                target = GOAL if np.array_equal(target, HOLD) else HOLD
+                if not loop.reached(target):
+                    missed_goals += 1
+                    print(f"  {load:4s} goal {target} NOT reached within 1e-3 rad in 2 s", flush=True)
+    finally:
+        codes = loop.stop()
+    return rows, missed_goals, codes
+
+
+def startups(load, count, workdir):
+    worst = {"first answer ms": 0.0, "state age p99 ms": 0.0, "goal error rad": 0.0}
+    warned = failed = 0
+    for k in range(count):
+        loop = RealtimeLoop(Path(workdir) / f"startup{k}")
+        try:
+            loop.wait_answering()
+            t_ready = loop.now_ns()
+            loop.probe.wait_until(lambda: loop.states and loop.states[-1][1] > t_ready + 2_000_000_000, 20.0)
+            ages = loop.state_ages_ms(t_ready, t_ready + 2_000_000_000)
+            first = 1e3 * float(loop.bus()["first_answer_latency_s"])
+            t_goal = loop.goal(HOLD)
+            loop.probe.wait_until(lambda: loop.states[-1][1] > t_goal + 2_300_000_000, 20.0)
+            error = loop.error_after(HOLD, t_goal, 2.0)
+            log = loop.controller.stderr
+            bad = "UNSTABLE" in log or "commanding stopped" in log or "fallback" in log
+            warned += bad
+            failed += first > 1.0 or np.percentile(ages, 99) > 5.0 or error > 1e-3
+            worst = {"first answer ms": max(worst["first answer ms"], first),
+                     "state age p99 ms": max(worst["state age p99 ms"], float(np.percentile(ages, 99))),
+                     "goal error rad": max(worst["goal error rad"], error)}
+            print(f"  {load:4s} start-up {k:2d}: first answer {first:.3f} ms, state age p99 "
+                  f"{np.percentile(ages, 99):.2f} ms, goal error after 2 s {error:.1e} rad"
+                  + (", WARNED" if bad else ""), flush=True)
+        finally:
+            loop.stop()
+    return worst, warned, failed
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--trials", type=int, default=5, help="flood windows per load (default 5)")
+    parser.add_argument("--startups", type=int, default=30, help="start-ups per load (default 30; 0: none)")
+    parser.add_argument("--loads", nargs="+", default=["idle", "busy"], choices=["idle", "busy"])
+    args = parser.parse_args()
+    workdir = Path(tempfile.mkdtemp(prefix="bench_loop_stress_"))
+    print(f"bench_loop_stress: realtime driver 1 kHz + controller (config/*.yaml); logs in {workdir}")
+    summary = []
+    for load in args.loads:
+        hog = cpu_hog() if load == "busy" else None
+        if hog is not None:
+            hog.__enter__()
+        try:
+            if args.trials:
+                rows, missed_goals, codes = floods(load, args.trials, workdir / f"flood_{load}")
+                for kind in ("baseline", "flood"):
+                    r = rows[kind]
+                    summary.append(f"  {load:4s} {kind:8s} worst of {len(r)}: answered "
+                                   f"{min(x['answered %'] for x in r):.3f} %, skipped {max(x['skipped'] for x in r)}, "
+                                   f"hold deviation {max(x['deviation rad'] for x in r):.2e} rad, loop rate "
+                                   f"{min(x['rate Hz'] for x in r):.1f} Hz, missed periods "
+                                   f"{max(x['missed'] for x in r)}, answer latency p99 "
+                                   f"{max(x['latency p99 ms'] for x in r):.2f} ms")
+                summary.append(f"  {load:4s} goals missed after the windows: {missed_goals}; exit codes {codes}")
+            if args.startups:
+                worst, warned, failed = startups(load, args.startups, workdir / f"startups_{load}")
+                summary.append(f"  {load:4s} {args.startups} start-ups, worst: " + ", ".join(
+                    f"{k} {v:.3g}" for k, v in worst.items()) + f"; failed a target: {failed}; warned: {warned}")
+        finally:
+            if hog is not None:
+                hog.__exit__(None, None, None)
+    print("bench_loop_stress summary (targets: answered >= 99 %, deviation <= 1e-3 rad, goals reached, "
+          "state age p99 <= 5 ms, first answer <= 1 ms, no warnings):")
+    print("\n".join(summary))
+
+
+if __name__ == "__main__":
+    main()
