@@ -62,7 +62,7 @@ def window(loop, flood, target):
 
 
 def floods(load, trials, workdir):
-    loop = RealtimeLoop(workdir)
+    loop = RealtimeLoop(workdir, observe="sampled")
     rows = {"baseline": [], "flood": []}
     missed_goals = 0
     try:

@@ -15,8 +15,10 @@ omx_driver:
     motor_model: ideal                # ideal (seed 000) | dc_motor (seed 001 eqs. (1)-(2), (33))
     torque_constant: 1.78             # N·m/A
     current_limit: 3.20917            # A = 1193 × 2.69 mA (XM430 default and maximum)
-    bus_watchdog: 5                   # 20 ms units: 100 ms without a command -> current 0 (XM430 default 0 = off);
-                                      # arms with the first accepted command; re-arm with ~/reboot or ~/torque_enable
+    bus_watchdog: 25                  # 20 ms units: 0.5 s without a command -> current 0 (XM430 default 0 = off);
+                                      # arms with the first accepted command; re-arm with ~/reboot or ~/torque_enable.
+                                      # 2.5x the controller's stale_timeout: 100 ms tripped in the stress tests on a
+                                      # busy 2-core machine, whose DDS deliveries stalled 100-340 ms now and then
     friction: false                   # viscous + Coulomb friction from the servo config
     quantize: false                   # 2.69 mA goal current, 4096 pulse/rev, 0.229 rpm reports
     overload_time: 1.0                # s at the Current Limit before Hardware Error bit 5

@@ -304,6 +304,9 @@ class ReferenceSchedule:
     def trajectory(self, time_from_start, positions, velocities, accelerations, t_start, t_now):
         """Replace the reference by a trajectory whose time_from_start counts from t_start s; the
         first segment starts from the current reference sampled at t_start (rad, rad/s, rad/s²)."""
+        positions = np.asarray(positions, dtype=float)
+        if positions.ndim == 2 and positions.shape[-1] == self.lower.size:
+            self.check_limits(positions, "trajectory")          # the points first: cheap, before any fitting
         start = self.active.sample(max(t_start, t_now)) if self.active is not None else None
         reference = TrajectoryReference(time_from_start, positions, velocities, accelerations,
                                         t0=t_start, start=start)

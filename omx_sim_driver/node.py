@@ -21,8 +21,8 @@ import sys
 import time
 
 from omx_control.nodes import runtime  # noqa: I001  (first: start-up signal cover)
-from omx_control.nodes.runtime import (COMMAND_QOS, SENSOR_QOS, JointStatePublisher, Sample, ThrottledWarnings,
-                                       declare, subscribe_joint_states)
+from omx_control.nodes.runtime import (COMMAND_QOS, NEWEST_QOS, SENSOR_QOS, JointStatePublisher, Sample,
+                                       ThrottledWarnings, declare, subscribe_joint_states)
 from omx_control.nodes.wire import FIELDS
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -50,8 +50,9 @@ class DriverNode(Node):
         self.state_pub = JointStatePublisher(self, "joint_states", self.names, FIELDS, SENSOR_QOS)   # CDR bytes
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.clock_pub = self.create_publisher(ClockMsg, "clock", SENSOR_QOS) if self.core.lockstep else None
-        subscribe_joint_states(self, "goal_current", self.on_goal_current, COMMAND_QOS, self.names, ("effort",))
-        subscribe_joint_states(self, "goal_effort", self.on_goal_effort, COMMAND_QOS, self.names, ("effort",))
+        command_qos = COMMAND_QOS if self.core.lockstep else NEWEST_QOS    # see runtime.NEWEST_QOS
+        subscribe_joint_states(self, "goal_current", self.on_goal_current, command_qos, self.names, ("effort",))
+        subscribe_joint_states(self, "goal_effort", self.on_goal_effort, command_qos, self.names, ("effort",))
         self.create_service(Trigger, "~/reboot", self.on_reboot)
         self.create_service(SetBool, "~/torque_enable", self.on_torque_enable)
         self.create_service(Trigger, "~/reset_statistics", self.on_reset_statistics)

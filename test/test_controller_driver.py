@@ -50,30 +50,6 @@ def driver_args(rate=RATE, *extra):
             "-p", "command_timeout:=2.0", *extra)
 
 
-class FastProbe(Probe):
-    """conftest's Probe on rclpy's EventsExecutor: several times less Python work per message,
-    so the probe keeps up with a 4 kHz lockstep loop on a busy machine (the driver's writer keeps
-    only 100 samples for a reader that lags)."""
-
-    def __init__(self, name="fast_probe"):  # noqa: D107 - same attributes as Probe.__init__
-        import threading
-
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.experimental import EventsExecutor
-        from rclpy.signals import SignalHandlerOptions
-
-        self.context = Context()
-        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(f"{name}_{os.getpid()}_{id(self) % 100000}",
-                                      context=self.context)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name=f"{name}-spin", daemon=True)
-        self._thread.start()
-
-
 class Loop:
     """Driver + controller + a probe recording joint_states; goals and parameters from the probe."""
 
@@ -84,7 +60,9 @@ class Loop:
         saved = os.environ["ROS_DOMAIN_ID"]
         os.environ["ROS_DOMAIN_ID"] = str(self.domain)  # read by the probe's rclpy.init only
         try:
-            self.probe = FastProbe("loop_probe")
+            # the EventsExecutor: several times less Python work per message, so the probe keeps up with a 4 kHz
+            # lockstep loop on a busy machine (the driver's writer keeps only 100 samples for a reader that lags)
+            self.probe = Probe("loop_probe", executor="events")
         finally:
             os.environ["ROS_DOMAIN_ID"] = saved
         self.driver = self.controller = None

@@ -126,13 +126,15 @@ def controller(tmp_path_factory, probe):
 
 def test_each_state_is_answered_once_with_its_stamp_or_skipped_for_a_newer_one(probe, controller):
     """DESIGN §4 with issue 11: one goal_current and one reference per answered joint_states sample,
-    header.stamp copied; a sample that found a newer one waiting is skipped (an obsolete state: answering it
-    would only delay the loop) and counted in the controller's diagnostics; the newest is always answered."""
+    header.stamp copied; a sample that found a newer one waiting is not answered (an obsolete state: answering
+    it would only delay the loop) and counted in the controller's diagnostics; the newest is always answered."""
     probe.spin(0.1)
+    base = probe.now_ns()
+    assert probe.exchange(np.zeros(4), stamp_ns=base) is not None
+    probe.spin(1.3)                     # counted (10 Hz housekeeping), then published (1 Hz diagnostics)
     probe.clear()
     before = loop_values(probe, lambda v: True)
-    base = probe.now_ns()
-    stamps = [base + k * 250_000 for k in range(40)]
+    stamps = [base + k * 250_000 for k in range(1, 41)]
     for stamp in stamps:
         probe.publish_state(np.zeros(4), stamp_ns=stamp)
         probe.spin(0.002)
@@ -145,9 +147,13 @@ def test_each_state_is_answered_once_with_its_stamp_or_skipped_for_a_newer_one(p
     refs = [stamp_to_ns(m.header.stamp) for m in probe.received["reference"]]
     assert refs == answered
     assert list(probe.received["goal_current"][0].name) == NAMES
-    after = loop_values(probe, lambda v: int(v["answered_states"]) >= int(before["answered_states"]) + len(answered))
+    after = loop_values(probe, lambda v: int(v["unanswered_samples"]) - int(before["unanswered_samples"])
+                        >= len(stamps) - len(answered) and int(v["answered_states"]) >= int(before["answered_states"])
+                        + len(answered))
     assert int(after["answered_states"]) - int(before["answered_states"]) == len(answered)
-    assert int(after["skipped_states"]) - int(before["skipped_states"]) == len(stamps) - len(answered)
+    # the ones not answered: passed over (skipped_states) or replaced in the keep-last-1 queue; both are gaps
+    # between answered stamps
+    assert int(after["unanswered_samples"]) - int(before["unanswered_samples"]) == len(stamps) - len(answered)
 
 
 def loop_values(probe, condition, timeout=5.0):
@@ -313,6 +319,80 @@ def test_stale_states_stop_commands_and_fresh_ones_resume_bumplessly(probe, cont
     msg = probe.exchange(np.zeros(4))
     assert np.array(msg.effort) * KT == pytest.approx(ROBOT.gravity(np.zeros(4)), abs=1e-9)
     assert probe.set_parameters(stale_timeout=30.0)[0].successful
+
+
+def publish_states_at(probe, first_stamp, step_ns, count, q=np.zeros(4), effort_of=None):
+    """`count` joint_states stamped first_stamp + k step_ns (sample time), ~1 ms apart in wall time; effort_of(k)
+    -> the effort field (N·m) of state k (None: empty). Returns the next stamp."""
+    import time as _time
+    for k in range(count):
+        stamp = first_stamp + k * step_ns
+        effort = None if effort_of is None else effort_of(k)
+        probe.states.publish(joint_state(NAMES, int(stamp), position=q, velocity=np.zeros(4),
+                                         effort=() if effort is None else effort))
+        _time.sleep(0.001)
+    return first_stamp + count * step_ns
+
+
+def test_too_low_an_answered_rate_switches_to_fallback_gains_and_back(probe, controller):
+    """Issue 11, the controller acts: seed 000's ISE gains (this module's) are unstable sampled at 500 Hz
+    (stability.check_sample_rate). Samples 2 ms apart in sample time -> within ~0.3 s the controller switches
+    to stability.fallback_gains for the measured rate (logged once, diagnostics "fallback") and commands with
+    them; samples 0.25 ms apart again (4 kHz, where the ISE gains are stable) -> back to the configured gains."""
+    import re
+
+    from omx_control import stability
+    kp, kd = np.array([27.2611, 27.9522, 19.1607, 21.2494]), np.array([1.1672, 1.0416, 1.2212, 0.4937])
+    stamp = publish_states_at(probe, probe.now_ns(), 2_000_000, 700)
+    assert wait_for_log(controller, "switched to fallback gains", timeout=5.0), controller.stderr[-3000:]
+    rate = float(re.findall(r"UNSTABLE at (\d+) Hz", controller.stderr)[-1])
+    assert 200 <= rate <= 550                                 # 500 Hz, or 250 if every other one was replaced
+    status = loop_values(probe, lambda v: v["gains"] == "fallback")
+    kp_f, kd_f = stability.fallback_gains(kp, kd, rate, stability.workspace_inertia_bounds(ROBOT)[0])
+    assert np.array(eval(status["kp"])) == pytest.approx(kp_f, rel=0.02)
+    assert np.array(eval(status["kd"])) == pytest.approx(kd_f, rel=0.02)
+    assert np.all(kd_f < kd)
+    q = np.array([0.01, -0.02, 0.015, -0.01])
+    msg = probe.exchange(q, stamp_ns=stamp)
+    ref = probe.reference_for(msg)
+    used_kp, used_kd = np.array(eval(status["kp"])), np.array(eval(status["kd"]))
+    expected = np.clip(ROBOT.gravity(q) + used_kp * (np.array(ref.position) - q), -4, 4)
+    assert np.array(msg.effort) * KT == pytest.approx(expected, abs=1e-5)
+    assert controller.stderr.count("switched to fallback gains") == 1
+    publish_states_at(probe, stamp + 2_000_000, 250_000, 1500)
+    assert wait_for_log(controller, "back to the configured gains", timeout=5.0), controller.stderr[-3000:]
+    assert loop_values(probe, lambda v: v["gains"] == "configured")["kp"] == str(kp.tolist())
+
+
+def test_commands_acting_late_switch_to_fallback_gains(probe, controller):
+    """Issue 11: how late the commands act is measured from the states' effort (the torque in force: the driver
+    reports k_t × present current). States 0.25 ms apart (4 kHz: the ISE gains are stable there without delay)
+    whose effort is the command that answered the state 3 samples earlier (commands 2 periods late) -> the
+    diagnostics show command_delay_periods 2 and the controller switches to fallback gains (unstable at 4 kHz
+    with 2 periods of delay); effort = the previous answer (no delay) -> back."""
+    answers = {}
+    stamp = probe.now_ns()
+
+    def run(lag, count):
+        nonlocal stamp
+        for k in range(count):
+            previous = answers.get(stamp - lag * 250_000)
+            q = 1e-4 * np.array([np.sin(k), np.cos(k), np.sin(2 * k), np.cos(3 * k)])   # distinct commands
+            msg = probe.exchange(q, stamp_ns=stamp) if previous is None else None
+            if previous is not None:
+                probe.states.publish(joint_state(NAMES, stamp, position=q, velocity=np.zeros(4), effort=previous))
+                probe.wait_until(lambda: probe.answer("goal_current", stamp) is not None, 2.0)
+                msg = probe.answer("goal_current", stamp)
+            if msg is not None:
+                answers[stamp] = np.array(msg.effort) * KT
+            stamp += 250_000
+    run(3, 400)
+    assert wait_for_log(controller, "2.00 periods late", timeout=5.0), controller.stderr[-3000:]
+    status = loop_values(probe, lambda v: v["command_delay_periods"] == "2")
+    assert "switched to fallback gains" in controller.stderr.split("back to the configured gains")[-1]
+    run(1, 1500)
+    assert loop_values(probe, lambda v: v["gains"] == "configured" and v["command_delay_periods"] == "0",
+                       timeout=10.0)
 
 
 def test_sigint_stops_the_controller_with_status_0(launch):

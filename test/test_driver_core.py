@@ -214,8 +214,9 @@ def test_servo_status_reports_si_and_raw_units():
 
 
 def test_config_driver_yaml_holds_the_built_in_defaults_and_enables_the_bus_watchdog():
-    """config/driver.yaml = DriverConfig's defaults, except the Bus Watchdog: 5 (100 ms) there, 0 (off, the
-    XM430's factory default) in the node (issue 11: a dead controller must not leave the current on)."""
+    """config/driver.yaml = DriverConfig's defaults, except the Bus Watchdog: on there, 0 (off, the
+    XM430's factory default) in the node (issue 11: a dead controller must not leave the current on); 25 = 0.5 s,
+    2.5x the controller's stale_timeout."""
     import yaml
     from omx_control.config import config_path
     p = yaml.safe_load(config_path("driver.yaml").read_text())["omx_driver"]["ros__parameters"]
@@ -227,7 +228,7 @@ def test_config_driver_yaml_holds_the_built_in_defaults_and_enables_the_bus_watc
     assert p["current_limit"] == pytest.approx(d.current_limit_a, abs=1e-5)
     assert (p["friction"], p["quantize"], p["overload_time"], p["servo_config"]) == (
         d.friction, d.quantize, d.overload_time_s, d.servo_config)
-    assert p["bus_watchdog"] == 5 and d.bus_watchdog == 0
+    assert p["bus_watchdog"] == 25 and d.bus_watchdog == 0
     assert p["initial_positions"] == [0.0] * 4 and p["joints"] == NAMES
 
 

@@ -521,7 +521,10 @@ def test_realtime_samples_return_to_the_wall_clock_after_the_driver_stalls(launc
     probe = Probe("stall_probe", executor="events")
     try:
         arrivals = []                                    # (arrival ns, stamp ns), wall clock
-        probe.subscribe("joint_states", JointState, lambda m: arrivals.append((time.time_ns(), stamp_to_ns(m.header.stamp))))
+        from rclpy.qos import QoSProfile, ReliabilityPolicy   # best effort: a reliable reader would hold later
+        probe.node.create_subscription(                       # samples back behind one lost under load
+            JointState, "joint_states", lambda m: arrivals.append((time.time_ns(), stamp_to_ns(m.header.stamp))),
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
         diagnostics = probe.collect("diagnostics", DiagnosticArray)
         assert probe.wait_until(lambda: len(arrivals) > 500, 60.0), proc.stderr
         missed_before = _bus_value(diagnostics, "missed_periods", probe)

@@ -73,6 +73,9 @@ ECHO_RING = 16             # commands remembered to find which one a state's eff
 ECHO_EVERY = 4             # match every 4th state (~5 µs each)
 ECHO_TOLERANCE = 1e-9      # N·m (+ the same relative): the driver's effort = k_t × (u / k_t)
 ECHO_MIN = 16              # matched lags per delay measurement
+MAX_DELAY_S = 0.008        # a measured delay is capped at this much time (fallback gains were verified stable at
+                           # every pose up to 10 periods at 1 kHz, 8 at 500 Hz, 4.5 at 250 Hz; from ~15 ms of lag no
+                           # PD gain set of their form is: the softest verified ones are then the best bet)
 MAX_POSE_BYTES = 1024      # a PoseStamped is ~90 bytes + its frame_id
 MAX_TRAJECTORY_BYTES = 256 * 1024  # ~1600 points of 4 joints with positions, velocities, accelerations
 CONTROLLER_NAME = "pdgc_controller"
@@ -203,6 +206,8 @@ class Controller(Node):
         self.ages = DelayHistogram()        # age of the answered states (now − stamp), since diagnostics
         self._stamps = np.zeros(RATE_WINDOW, dtype=np.int64)
         self._stamp_count = 0
+        self._gaps_counted_at = 0
+        self.sample_gaps = 0
         self._answering_since_ns = None  # stamp of the first answer after start-up or a resume
         self._judged = None            # (rate Hz, delay periods) of the last stability verdict
         self._candidate, self._candidate_checks = None, 0   # changed timing, and how many checks saw it
@@ -222,15 +227,15 @@ class Controller(Node):
         self.pub_reference = runtime.JointStatePublisher(self, "reference", self.names, FIELDS,
                                                          runtime.COMMAND_QOS)
         self.states = runtime.subscribe_joint_states(self, "joint_states", self.on_joint_states,
-                                                     runtime.SENSOR_QOS, self.names, newest_only=True)
+                                                     runtime.NEWEST_QOS, self.names, newest_only=True)
         # GOAL_QOS (reliable, volatile) matches volatile publishers (ros2 topic pub, user code)
         # as well as latched ones (omx_goal); read as bytes, size-checked before they are parsed
         runtime.subscribe_joint_states(self, "goal", self.on_goal, runtime.GOAL_QOS, self.names, ("position",))
-        for msg_type, topic, callback, max_bytes in (
-                (PoseStamped, "goal_pose", self.on_goal_pose, MAX_POSE_BYTES),
-                (JointTrajectory, "trajectory", self.on_trajectory, MAX_TRAJECTORY_BYTES)):
+        for msg_type, topic, callback, max_bytes, max_joints in (
+                (PoseStamped, "goal_pose", self.on_goal_pose, MAX_POSE_BYTES, None),
+                (JointTrajectory, "trajectory", self.on_trajectory, MAX_TRAJECTORY_BYTES, runtime.MAX_JOINTS)):
             runtime.subscribe_bounded(self, msg_type, topic, callback, runtime.GOAL_QOS, max_bytes,
-                                      lambda reason, topic=topic: self._refuse(topic, reason))
+                                      lambda reason, topic=topic: self._refuse(topic, reason), max_joints)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = self.create_timer(0.1, self.housekeeping, clock=steady)
@@ -349,10 +354,10 @@ class Controller(Node):
             return
         if effort is None:
             return
-        error = np.abs(self._u_ring - effort).max(axis=1)
-        best = int(np.argmin(error))
-        if error[best] <= ECHO_TOLERANCE * (1.0 + np.abs(effort).max()):
-            self.lags_recent.add(stamp_ns - int(self._u_stamps[best]))
+        matches = np.flatnonzero(np.abs(self._u_ring - effort).max(axis=1)
+                                 <= ECHO_TOLERANCE * (1.0 + np.abs(effort).max()))
+        if matches.size == 1:             # several: equal commands (saturated, at rest), the lag is unknown
+            self.lags_recent.add(stamp_ns - int(self._u_stamps[matches[0]]))
 
     def _warm_up(self):
         """Run the tick's computations once (every law's kernels, saturation, the wire encoders) so that the
@@ -544,7 +549,27 @@ class Controller(Node):
             self._stale, self._stale_since = True, self._last_arrival
             self.get_logger().warning(f"no joint_states for {now - self._last_arrival:.3f} s "
                                       f"(stale_timeout {self.stale_timeout:g} s): commanding stopped")
+        self._count_gaps()
         self._judge_rate()
+
+    def _count_gaps(self):
+        """Samples between consecutive answered ones that went unanswered (housekeeping): passed over for a
+        newer one, lost or replaced in the reader's best-effort keep-last queue (NEWEST_QOS), or never published (a driver's
+        missed period). The sample period is the smallest stamp step among the last RATE_WINDOW answers."""
+        count = min(self._stamp_count, RATE_WINDOW)
+        new = min(self._stamp_count - self._gaps_counted_at, count - 1)
+        self._gaps_counted_at = self._stamp_count
+        if new <= 0:
+            return
+        ring = np.roll(self._stamps, -(self._stamp_count % RATE_WINDOW))[-count:] if count == RATE_WINDOW \
+            else self._stamps[:count]
+        steps = np.diff(ring)
+        positive = steps[steps > 0]
+        if positive.size == 0:
+            return
+        period = positive.min()
+        recent = steps[-new:]
+        self.sample_gaps += int(np.maximum(np.rint(recent[recent > 0] / period) - 1, 0).sum())
 
     def _judge_rate(self):
         """Stability of the gains at the loop's measured timing (housekeeping, 10 Hz): the answered rate and
@@ -615,7 +640,7 @@ class Controller(Node):
             return self._delay_measured
         self.lags_recent = DelayHistogram()
         (p90,) = lags.percentiles_s(90)
-        return max(0, int(round(p90 * rate)) - 1)
+        return min(int(MAX_DELAY_S * rate), max(0, int(round(p90 * rate)) - 1))
 
     def measured_rate(self):
         """Rate (Hz) of the answered samples: the median stamp step over the last RATE_SPAN_NS of sample time
@@ -652,6 +677,7 @@ class Controller(Node):
             status.level, status.message = DiagnosticStatus.OK, "configured gains"
         values = {
             "answered_states": self.answered_count, "skipped_states": self.states.skipped,
+            "unanswered_samples": self.sample_gaps,
             "bad_states": self.bad_states, "stale_states": self.stale_samples, "stale": self._stale,
             "answered_rate_hz": "unknown" if rate is None else f"{rate:.1f}",
             "command_delay_periods": "unknown" if self._delay_measured is None else self._delay_measured,

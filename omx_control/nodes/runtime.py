@@ -72,8 +72,8 @@ from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from omx_control.nodes.wire import (  # noqa: E402
-    FIELDS, MAX_MESSAGE_BYTES, JointStateWire, OtherRepresentation, Sample, WireError, check_limits,
-    known_representation)
+    FIELDS, MAX_JOINTS, MAX_MESSAGE_BYTES, JointStateWire, OtherRepresentation, Sample, WireError, check_limits,
+    header_sequence_count, known_representation)
 
 try:  # the RCLError type of the C extension (bad --ros-args syntax, ...)
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
@@ -82,7 +82,8 @@ except (ImportError, AttributeError):  # pragma: no cover
     _RCLError = RuntimeError
 
 __all__ = [
-    "COMMAND_QOS", "GOAL_QOS", "JointStatePublisher", "JointStateSubscription", "LATCHED_QOS", "SENSOR_QOS", "Sample", "StartupInterrupt",
+    "COMMAND_QOS", "GOAL_QOS", "JointStatePublisher", "JointStateSubscription", "LATCHED_QOS", "NEWEST_QOS",
+    "SENSOR_QOS", "Sample", "StartupInterrupt",
     "ThrottledWarnings", "subscribe_bounded", "subscribe_joint_states",
     "declare", "install_startup_handlers", "joint_state", "message_type", "ns_to_stamp", "request_exit",
     "run_node", "stamp_to_ns", "stop_requested",
@@ -94,6 +95,16 @@ __all__ = [
 #: reliable delivery keeps the lockstep driver from waiting on a command that was silently lost.
 SENSOR_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: A realtime reader that wants the newest sample, never an old one late (the controller's joint_states, the
+#: realtime driver's commands): best effort, keep-last 5. Reliable readers were measured to hurt the realtime
+#: loop here: a reliable writer repeats its history (100 ms of joint_states) to a reader that has just matched
+#: (first answers to states 50-90 ms old), and a reliable reader delivers in order, so one sample lost under
+#: load holds back every later one until the writer's history has moved past it (stalls of 100-200 ms, long
+#: enough for the bus watchdog to cut the arm). A lost sample is simply not answered; 5 deep so that a burst
+#: of malformed messages does not push a valid state out before it is read. (A lockstep driver keeps
+#: COMMAND_QOS for its commands: there a lost command costs a command_timeout.)
+NEWEST_QOS = QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST,
+                        reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 #: goal_current / goal_effort / reference: same reasoning as SENSOR_QOS (one command per sample).
 COMMAND_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -665,16 +676,20 @@ def subscribe_joint_states(node: Node, topic: str, callback: Callable[[Sample], 
 
 
 def subscribe_bounded(node: Node, msg_type: type, topic: str, callback: Callable[[Any], None], qos: QoSProfile,
-                      max_bytes: int, refused: Callable[[str], None]):
+                      max_bytes: int, refused: Callable[[str], None], max_joints: Optional[int] = None):
     """Subscription for messages a user sends now and then (goals), flood-proof (issue 11): the bytes are taken
-    raw, a message longer than `max_bytes` is refused unread (``refused(reason)``, nothing parsed), others are
-    deserialized by rclpy and passed to `callback`; bytes rclpy cannot read are refused too. So a flood of
+    raw, a message longer than `max_bytes` (or, with `max_joints`, whose first sequence after the header —
+    JointTrajectory.joint_names — is longer) is refused unread (``refused(reason)``, nothing parsed), others
+    are deserialized by rclpy and passed to `callback`; bytes rclpy cannot read are refused too. So a flood of
     malformed or oversized messages costs a length check each, not a conversion that grows with their size."""
     name = getattr(msg_type, "__name__", str(msg_type))
 
     def on_bytes(data):
         if len(data) > max_bytes:
             refused(f"oversized {name}: {len(data)} bytes, at most {max_bytes} read")
+            return
+        if max_joints is not None and (header_sequence_count(data) or 0) > max_joints:
+            refused(f"{name} with {header_sequence_count(data)} joints, at most {max_joints} read")
             return
         if not known_representation(data):
             refused(f"unreadable {name} bytes (no serialized message)")

@@ -28,7 +28,7 @@ from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["FIELDS", "known_representation", "MAX_JOINTS", "MAX_MESSAGE_BYTES", "MAX_NAME_BYTES", "JointStateWire", "OtherRepresentation",
+__all__ = ["FIELDS", "header_sequence_count", "known_representation", "MAX_JOINTS", "MAX_MESSAGE_BYTES", "MAX_NAME_BYTES", "JointStateWire", "OtherRepresentation",
            "WireError", "Sample", "parse"]
 
 FIELDS = ("position", "velocity", "effort")
@@ -126,6 +126,19 @@ def parse(data) -> Sample:
             raise
         raise WireError(f"not a serialized JointState ({exc})") from None
     return Sample(sec, nanosec, frame_id, names, *arrays)
+
+
+def header_sequence_count(data) -> Optional[int]:
+    """The element count of the first sequence after a std_msgs/Header (JointState.name,
+    JointTrajectory.joint_names) in CDR little-endian bytes, read without parsing the rest; None if the bytes
+    are too short or in another representation. Lets a reader refuse a 1000-joint message before converting it."""
+    if len(data) < 20 or data[:2] != ENCAPSULATION[:2]:
+        return None
+    (length,) = _U32.unpack_from(data, 12)
+    offset = _align(16 + length, 4)
+    if length == 0 or offset + 4 > len(data):
+        return None
+    return _U32.unpack_from(data, offset)[0]
 
 
 def known_representation(data) -> bool:

@@ -55,14 +55,54 @@ def cpu_hog(workdir: Path | None = None):
         proc.wait()
 
 
+class StateLog:
+    """The observed states in preallocated numpy columns: appending makes no Python objects, so the observer's
+    process has nothing for its garbage collector to walk (a list of ~10^5 tuples of arrays gave it pauses of
+    ~0.3 s, which showed up as states arriving 300 ms late). `[-1]` -> (arrival ns, stamp ns) of the newest."""
+
+    def __init__(self, capacity=1 << 18):
+        self.times = np.zeros((capacity, 2), dtype=np.int64)
+        self.values = np.zeros((capacity, 8))
+        self.count = 0
+
+    def append(self, arrival_ns, stamp_ns, q, effort):
+        k = self.count
+        if k == len(self.times):             # keep the newer half (hours of a 1 kHz loop)
+            half = k // 2
+            self.times[:half], self.values[:half] = self.times[half:], self.values[half:]
+            k = self.count = half
+        self.times[k] = arrival_ns, stamp_ns
+        self.values[k, :4], self.values[k, 4:] = q, effort
+        self.count = k + 1
+
+    def __len__(self):
+        return self.count
+
+    def __bool__(self):
+        return self.count > 0
+
+    def __getitem__(self, index):
+        if index != -1 or not self.count:
+            raise IndexError("StateLog supports [-1] (the newest state) only")
+        return tuple(int(v) for v in self.times[self.count - 1])
+
+    def window(self, t_from_ns, t_to_ns=None):
+        n = self.count
+        times, values = self.times[:n], self.values[:n]
+        keep = times[:, 1] >= t_from_ns
+        if t_to_ns is not None:
+            keep &= times[:, 1] <= t_to_ns
+        return times[keep, 0].copy(), times[keep, 1].copy(), values[keep, :4].copy(), values[keep, 4:].copy()
+
+
 class RealtimeLoop:
     """Driver + controller as a user starts them, and a probe watching from outside."""
 
     def __init__(self, workdir: Path, driver_args=(), controller_args=(), controller_delay=0.5,
                  start_controller=True, observe="every"):
         """observe: "every" state as it arrives (state ages), or "sampled": the newest state every 10 ms
-        (best effort, keep-last 1; hold deviations), which loads the 2-core machine far less: a 1 kHz
-        observer measured here doubled the loop's unanswered samples."""
+        (keep-last 1; hold deviations), which loads the 2-core machine less (a 1 kHz observer measured here
+        roughly doubled the loop's unanswered samples). Both read joint_states best effort."""
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.procs: list[Proc] = []
@@ -89,7 +129,7 @@ class RealtimeLoop:
         from sensor_msgs.msg import JointState
 
         node = self.probe.node
-        self.states = []                    # (arrival ns, stamp ns, q (4,), effort (4,)) of the driver's states
+        self.states = StateLog()            # the driver's states: arrival ns (wall clock), stamp ns, q, effort
         self.bad_on_joint_states = 0
         wire = JointStateWire(NAMES)
 
@@ -104,10 +144,12 @@ class RealtimeLoop:
                     or s.effort.size != 4:
                 self.bad_on_joint_states += 1   # the flood's, not the driver's
                 return
-            self.states.append((arrival, s.stamp_ns, s.position.copy(), s.effort.copy()))
+            self.states.append(arrival, s.stamp_ns, s.position, s.effort)
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        state_qos = qos if self.observe == "every" else \
-            QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        # best effort, as a realtime observer should be: a reliable reader delivers in order, and one sample
+        # lost under load held every later one back by ~300 ms (measured), which is the observer's artefact
+        state_qos = QoSProfile(depth=1000 if self.observe == "every" else 1,
+                               reliability=ReliabilityPolicy.BEST_EFFORT)
         self._state_sub = node.create_subscription(JointState, "joint_states", on_state, state_qos, raw=True)
         self.diagnostics = self.probe.collect("diagnostics", DiagnosticArray, 1000)
         self.goal_pub = node.create_publisher(JointState, "goal", qos)
@@ -175,11 +217,7 @@ class RealtimeLoop:
 
     def window(self, t_from_ns, t_to_ns=None):
         """Driver states stamped in [t_from, t_to]: (arrival ns, stamp ns, q, effort) arrays."""
-        rows = [s for s in list(self.states) if s[1] >= t_from_ns and (t_to_ns is None or s[1] <= t_to_ns)]
-        if not rows:
-            return (np.empty(0, np.int64),) * 2 + (np.empty((0, 4)),) * 2
-        arrival, stamp, q, effort = zip(*rows)
-        return np.array(arrival), np.array(stamp), np.array(q), np.array(effort)
+        return self.states.window(t_from_ns, t_to_ns)
 
     def hold_deviation(self, q_hold, t_from_ns, t_to_ns):
         _, _, q, _ = self.window(t_from_ns, t_to_ns)
