@@ -66,13 +66,15 @@ def ros_domain() -> int:
 
 
 def set_parameters_request(**values):
-    """rcl_interfaces/SetParameters request: str → string, list/tuple → double array, else → double."""
+    """rcl_interfaces/SetParameters request: bool → bool, str → string, list/tuple → double array, else → double."""
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
     request = SetParameters.Request()
     for name, value in values.items():
-        if isinstance(value, str):
+        if isinstance(value, bool):
+            typed = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+        elif isinstance(value, str):
             typed = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
         elif isinstance(value, (list, tuple)):
             typed = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,

@@ -111,10 +111,12 @@ def probe():
 @pytest.fixture(scope="module")
 def controller(tmp_path_factory, probe):
     """One controller (pdgc, ISE gains, current output) for the probe tests; stale_timeout 30 s so
-    the pauses between tests do not count as stale states (the stale test lowers it)."""
+    the pauses between tests do not count as stale states (the stale test lowers it); fallback_gains off:
+    the probe's states come now and then, a "rate" of a few Hz at which the controller would rightly switch
+    gains (the fallback tests switch it on)."""
     proc = start(tmp_path_factory.mktemp("controller"), "controller", "omx_controller",
                  "--ros-args", "--params-file", GAINS / "paper_ise.yaml",
-                 "-p", "stale_timeout:=30.0")
+                 "-p", "stale_timeout:=30.0", "-p", "fallback_gains:=false")
     assert wait_for_log(proc, "ready", 30.0), proc.stderr
     for publisher in (probe.states, probe.goal, probe.goal_pose, probe.trajectory):
         assert probe.wait_for_subscribers(publisher, timeout=20.0)
@@ -343,12 +345,17 @@ def test_too_low_an_answered_rate_switches_to_fallback_gains_and_back(probe, con
 
     from omx_control import stability
     kp, kd = np.array([27.2611, 27.9522, 19.1607, 21.2494]), np.array([1.1672, 1.0416, 1.2212, 0.4937])
-    stamp = publish_states_at(probe, probe.now_ns(), 2_000_000, 700)
+    stamp = publish_states_at(probe, probe.now_ns(), 250_000, 600)           # 4 kHz: the ISE gains are fine
+    assert probe.set_parameters(fallback_gains=True)[0].successful
+    stamp = publish_states_at(probe, stamp, 250_000, 300)
+    assert "switched to fallback gains" not in controller.stderr
+    stamp = publish_states_at(probe, stamp, 2_000_000, 700)
     assert wait_for_log(controller, "switched to fallback gains", timeout=5.0), controller.stderr[-3000:]
     rate = float(re.findall(r"UNSTABLE at (\d+) Hz", controller.stderr)[-1])
-    assert 200 <= rate <= 550                                 # 500 Hz, or 250 if every other one was replaced
-    status = loop_values(probe, lambda v: v["gains"] == "fallback")
+    assert 200 <= rate <= 550                                 # 500 Hz, or 250 if every other one was lost
     kp_f, kd_f = stability.fallback_gains(kp, kd, rate, stability.workspace_inertia_bounds(ROBOT)[0])
+    status = loop_values(probe, lambda v: v["gains"] == "fallback"
+                         and np.allclose(eval(v["kp"]), kp_f, rtol=0.02))
     assert np.array(eval(status["kp"])) == pytest.approx(kp_f, rel=0.02)
     assert np.array(eval(status["kd"])) == pytest.approx(kd_f, rel=0.02)
     assert np.all(kd_f < kd)
@@ -362,6 +369,7 @@ def test_too_low_an_answered_rate_switches_to_fallback_gains_and_back(probe, con
     publish_states_at(probe, stamp + 2_000_000, 250_000, 1500)
     assert wait_for_log(controller, "back to the configured gains", timeout=5.0), controller.stderr[-3000:]
     assert loop_values(probe, lambda v: v["gains"] == "configured")["kp"] == str(kp.tolist())
+    assert probe.set_parameters(fallback_gains=False)[0].successful
 
 
 def test_commands_acting_late_switch_to_fallback_gains(probe, controller):
@@ -371,7 +379,8 @@ def test_commands_acting_late_switch_to_fallback_gains(probe, controller):
     diagnostics show command_delay_periods 2 and the controller switches to fallback gains (unstable at 4 kHz
     with 2 periods of delay); effort = the previous answer (no delay) -> back."""
     answers = {}
-    stamp = probe.now_ns()
+    stamp = publish_states_at(probe, probe.now_ns(), 250_000, 600)           # 4 kHz, no delay: configured
+    assert probe.set_parameters(fallback_gains=True)[0].successful
 
     def run(lag, count):
         nonlocal stamp
@@ -390,9 +399,11 @@ def test_commands_acting_late_switch_to_fallback_gains(probe, controller):
     assert wait_for_log(controller, "2.00 periods late", timeout=5.0), controller.stderr[-3000:]
     status = loop_values(probe, lambda v: v["command_delay_periods"] == "2")
     assert "switched to fallback gains" in controller.stderr.split("back to the configured gains")[-1]
+    assert float(eval(status["kd"])[3]) < 0.4937
     run(1, 1500)
     assert loop_values(probe, lambda v: v["gains"] == "configured" and v["command_delay_periods"] == "0",
                        timeout=10.0)
+    assert probe.set_parameters(fallback_gains=False)[0].successful
 
 
 def test_sigint_stops_the_controller_with_status_0(launch):
