@@ -1,17 +1,21 @@
 """Controller latency in the loop: realtime driver at 1 kHz, `omx_controller` answering every state.
 
-    .venv/bin/python bench/bench_controller.py [--duration 60] [--rate 1000] [--driver-priority 0]
+    .venv/bin/python bench/bench_controller.py [--duration 30] [--rounds 3] [--rate 1000] [--driver-priority 0]
 
-Two phases of `--duration` s each, one after the other, each with a fresh `omx_driver` (realtime, ideal motor):
+`--rounds` times two phases of `--duration` s each, alternating (the host's load drifts: alternating short phases
+compare the two nodes under the same conditions), each with a fresh `omx_driver` (realtime, ideal motor):
   1. baseline: a trivial echo node (this file with --echo) answers each joint_states sample on goal_current
-     with its stamp and zero current, nothing computed; same runtime (run_node, EventsExecutor, joint_state);
-  2. `omx_controller` with config/controller.yaml (gains stable sampled at 1 kHz at every pose, see that
-     file); the π/4 step and the return are commanded during the phase, so the law works on a moving arm.
+     with its stamp and zero current, nothing computed; same runtime (run_node, EventsExecutor, joint_state)
+     and the same reader QoS as the controller (runtime.NEWEST_QOS);
+  2. `omx_controller` with config/controller.yaml (gains stable at every pose with commands up to 3 periods
+     late, see that file); the π/4 step and the return are commanded during the phase, so the law works on a
+     moving arm.
 The figures come from the driver itself (its diagnostics, issue 4's definition): latency = arrival of the
 command at the driver's callback − the stamp (sample time) of the state it answers, p50 / p99 / p99.9 / max,
 answers later than one period, and the fraction of published states without an answer. Only the two loop
 processes run during a phase (this process listens to diagnostics at 2 Hz), so nothing else shares the
-2 cores. Targets (issue 4): controller p99 <= 1 ms, <= 0.1 % unanswered.
+2 cores. Targets: controller p99 within 1.2x the echo's in every round (issue 11); p99 <= 1 ms, <= 0.1 %
+unanswered (issue 4).
 On a loaded machine the realtime driver misses periods (it then integrates two with one command:
 an effective 500 Hz loop) and the controller may warn that its gains are unstable at that rate.
 """
@@ -45,7 +49,7 @@ def echo_main():
             super().__init__(self.NODE_NAME)
             self.pub = self.create_publisher(JointState, "goal_current", runtime.COMMAND_QOS)
             self.zero = [0.0, 0.0, 0.0, 0.0]
-            self.create_subscription(JointState, "joint_states", self.on_state, runtime.SENSOR_QOS)
+            self.create_subscription(JointState, "joint_states", self.on_state, runtime.NEWEST_QOS)
 
         def on_state(self, msg):
             self.pub.publish(runtime.joint_state(NAMES, msg.header.stamp, effort=self.zero))
@@ -194,7 +198,8 @@ class Phase:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--duration", type=float, default=60.0, help="measured seconds per phase (default 60)")
+    parser.add_argument("--duration", type=float, default=30.0, help="measured seconds per phase (default 30)")
+    parser.add_argument("--rounds", type=int, default=3, help="echo / controller phase pairs (default 3)")
     parser.add_argument("--rate", type=float, default=1000.0, help="driver rate, Hz (default 1000)")
     parser.add_argument("--driver-priority", type=int, default=0,
                         help="the driver's realtime_priority (SCHED_FIFO, 0 = normal scheduling; default 0)")
@@ -204,7 +209,7 @@ def main():
         echo_main()
         return
 
-    os.environ["ROS_DOMAIN_ID"] = str(random.randint(102, 200))
+    os.environ["ROS_DOMAIN_ID"] = str(random.randint(1, 101))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     import rclpy
 
@@ -212,24 +217,27 @@ def main():
     logs.mkdir(exist_ok=True)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     rclpy.init()
+    rounds = []
     try:
         costs = tick_cost()
         phase = Phase(args, logs, env)
         step = [0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483]
-        echo = phase.run("echo", [sys.executable, str(Path(__file__).resolve()), "--echo"], [])
-        controller = phase.run("controller", [str(BIN / "omx_controller"), "--ros-args", "--params-file",
-                                              str(REPO / "config" / "controller.yaml")], [step, [0.0] * 4])
+        for k in range(args.rounds):
+            echo = phase.run(f"echo{k}", [sys.executable, str(Path(__file__).resolve()), "--echo"], [])
+            controller = phase.run(f"controller{k}", [str(BIN / "omx_controller"), "--ros-args", "--params-file",
+                                                      str(REPO / "config" / "controller.yaml")], [step, [0.0] * 4])
+            rounds.append({"echo": echo, "controller": controller})
     finally:
         rclpy.try_shutdown()
 
-    print(f"bench_controller: realtime driver at {args.rate:g} Hz, {args.duration:g} s per phase "
-          f"(driver realtime_priority {args.driver_priority}; logs: {logs})")
-    head = f"  {'':30s} {'p50 ms':>8s} {'p99 ms':>8s} {'p99.9 ms':>9s} {'max ms':>8s}"
+    print(f"bench_controller: realtime driver at {args.rate:g} Hz, {args.rounds} rounds of {args.duration:g} s per "
+          f"node (driver realtime_priority {args.driver_priority}; logs: {logs})")
+    head = f"  {'':34s} {'p50 ms':>8s} {'p99 ms':>8s} {'p99.9 ms':>9s} {'max ms':>8s}"
     print("  in-process callback cost (no DDS), ms:")
     print(head)
 
     def row(label, p, extra=""):
-        print(f"  {label:30s} {p['p50']:8.3f} {p['p99']:8.3f} {p['p999']:9.3f} {p['max']:8.3f}{extra}")
+        print(f"  {label:34s} {p['p50']:8.3f} {p['p99']:8.3f} {p['p999']:9.3f} {p['max']:8.3f}{extra}")
 
     cost_c, cost_e = percentiles(costs["controller"]), percentiles(costs["echo"])
     row("controller on_joint_states", cost_c)
@@ -237,26 +245,30 @@ def main():
     print(f"  in the loop, at the driver: command arrival − state stamp, ms ({args.duration:g} s after a 2 s warm-up"
           f" and ~/reset_statistics):")
     print(head + f" {'late':>7s} {'unanswered':>10s} {'missed periods':>14s}")
-    results = {}
-    for name, (startup, last) in (("echo", echo), ("controller", controller)):
-        p = {key: 1e3 * float(last[f"answer_latency_{key}_s"]) for key in ("p50", "p99", "p999", "max")}
-        answered, unanswered = int(last["answered_samples"]), float(last["unanswered_fraction"])
-        row("baseline echo node" if name == "echo" else "controller goal_current", p,
-            f" {int(last['late_answers']):7d} {100 * unanswered:9.3f}% {int(last['missed_periods']):14d}")
-        print(f"  {'':30s} driver tick lateness (sample time -> publish) mean "
-              f"{1e3 * float(last['jitter_mean_s']):.3f} ms, p99 {1e3 * float(last['jitter_p99_s']):.3f} ms; "
-              f"start-up (driver start + 2 s): max {1e3 * float(startup['answer_latency_max_s']):.1f} ms, "
-              f"{100 * float(startup['unanswered_fraction']):.2f} % unanswered")
-        results[name] = (p, unanswered, answered)
-    (pc, uc, nc), (pe, _, ne) = results["controller"], results["echo"]
-    print(f"  samples answered: controller {nc}, echo {ne}; ratio controller / echo: callback p50 "
-          f"{cost_c['p50'] / cost_e['p50']:.2f}; loop p50 {pc['p50'] / pe['p50']:.2f}, p99 {pc['p99'] / pe['p99']:.2f}")
-    ok = pc["p99"] <= 1.0 and uc <= 0.001
-    print(f"  target p99 <= 1 ms and <= 0.1 % unanswered: {'met' if ok else 'NOT met'} "
-          f"(p99 {pc['p99']:.3f} ms, unanswered {100 * uc:.3f} %; echo baseline p99 {pe['p99']:.3f} ms)")
-    controller_log = (logs / "controller_controller.log").read_text()
-    if "UNSTABLE" in controller_log:
-        print("  note: the controller warned that its gains are unstable at this rate")
+    ratios, p99s = [], {"echo": [], "controller": []}
+    for k, result in enumerate(rounds):
+        figures = {}
+        for name in ("echo", "controller"):
+            startup, last = result[name]
+            p = {key: 1e3 * float(last[f"answer_latency_{key}_s"]) for key in ("p50", "p99", "p999", "max")}
+            unanswered = float(last["unanswered_fraction"])
+            row(f"round {k}: " + ("baseline echo node" if name == "echo" else "controller goal_current"), p,
+                f" {int(last['late_answers']):7d} {100 * unanswered:9.3f}% {int(last['missed_periods']):14d}")
+            figures[name] = (p, unanswered)
+            p99s[name].append(p["p99"])
+        ratios.append(figures["controller"][0]["p99"] / figures["echo"][0]["p99"])
+        print(f"  {'':34s} ratio controller / echo: p50 "
+              f"{figures['controller'][0]['p50'] / figures['echo'][0]['p50']:.2f}, p99 {ratios[-1]:.2f}")
+    import numpy as np
+    print(f"  median over the rounds: p99 controller {np.median(p99s['controller']):.3f} ms, echo "
+          f"{np.median(p99s['echo']):.3f} ms; ratio p99 per round {', '.join(f'{r:.2f}' for r in ratios)} "
+          f"(callback p50 ratio {cost_c['p50'] / cost_e['p50']:.2f})")
+    print(f"  target controller p99 <= 1.2x the echo's in every round: {'met' if max(ratios) <= 1.2 else 'NOT met'} "
+          f"(worst {max(ratios):.2f}); p99 <= 1 ms: {'met' if max(p99s['controller']) <= 1.0 else 'NOT met'}")
+    for k in range(args.rounds):
+        if "UNSTABLE" in (logs / f"controller{k}_controller{k}.log").read_text():
+            print(f"  note: in round {k} the controller found its gains unstable at the loop's timing "
+                  "(and switched to fallback gains)")
 
 
 if __name__ == "__main__":

@@ -120,8 +120,10 @@ def controller(tmp_path_factory, probe):
     assert wait_for_log(proc, "ready", 30.0), proc.stderr
     for publisher in (probe.states, probe.goal, probe.goal_pose, probe.trajectory):
         assert probe.wait_for_subscribers(publisher, timeout=20.0)
-    # first state: the controller's clock epoch and hold position
-    assert probe.exchange(np.zeros(4)) is not None, proc.stderr
+    # first state: the controller's clock epoch and hold position (repeated until answered: the controller
+    # reads joint_states best effort, and a state sent before its reader matched this writer is lost)
+    assert probe.retry_until(lambda: probe.publish_state(np.zeros(4)),
+                             lambda: len(probe.received["goal_current"]) > 0, 20.0), proc.stderr
     yield proc
     assert proc.stop() == 0, proc.stderr
 
@@ -441,7 +443,10 @@ def test_stalled_lockstep_driver_resumes_with_the_goal_kept(launch):
         assert probe.wait_for_subscribers(probe.states, timeout=20.0)
         assert probe.wait_for_subscribers(probe.goal, timeout=20.0)
         period = 250_000
-        assert probe.exchange(np.zeros(4), stamp_ns=0) is not None
+        # the controller reads joint_states best effort (runtime.NEWEST_QOS): a state sent before its reader has
+        # matched this writer is lost, so the first one is repeated until answered (a lockstep driver does so)
+        assert probe.retry_until(lambda: probe.publish_state(np.zeros(4), stamp_ns=0),
+                                 lambda: probe.answer("goal_current", 0) is not None, 10.0)
         probe.goal.publish(joint_state(NAMES, 0, position=[0.2, 0.2, 0.2, 0.2]))
         assert wait_for_log(proc, "goal [0.2 0.2 0.2 0.2] accepted", timeout=5.0), proc.stderr
         assert probe.exchange(np.zeros(4), stamp_ns=period) is not None
