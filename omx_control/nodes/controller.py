@@ -8,11 +8,14 @@ them would only delay the loop; they are counted as skipped. The law, the refere
 stability check live in `omx_control.laws`, `.references` and `.stability`; this node only
 converts messages, keeps the parameters and logs (never from inside the per-sample callback).
 
-Sample rate: the rate of the answered samples is measured on a steady window (median stamp step
-over the last 0.2 s, from 0.5 s after the first answer); when the configured gains are unstable
-at that rate (omx_control.stability, at the current pose) the controller switches to fallback
-gains that are (stability.fallback_gains: same damping ratio, lower bandwidth), logs it once, shows
-it in `diagnostics`, and switches back when the rate allows (`fallback_gains: false`: warn only).
+Loop timing: the rate of the answered samples (median stamp step over the last 0.2 s, from 0.5 s
+after the first answer) and how many periods late the commands act (a state's effort is the torque
+in force: the remembered command it equals tells which state that command answered) are measured
+in the 10 Hz housekeeping; when the configured gains are unstable at that timing (omx_control.stability,
+at the current pose) for two checks in a row, the controller switches to gains that are
+(stability.fallback_gains: same damping ratio, lower bandwidth), logs it once, shows it in
+`diagnostics`, and switches back after 1 s of timing the configured gains tolerate
+(`fallback_gains: false`: warn only).
 
 Goals: `goal` (JointState positions, rad), `goal_pose` (PoseStamped in frame `world`: position in
 m, pitch from the orientation, seed 000 IK), `trajectory` (JointTrajectory). Until the first goal
