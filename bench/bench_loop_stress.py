@@ -87,7 +87,8 @@ def floods(load, trials, workdir):
 
 def startups(load, count, workdir):
     worst = {"first answer ms": 0.0, "state age p99 ms": 0.0, "goal error rad": 0.0}
-    warned = failed = 0
+    warned = 0
+    failed = {"first answer > 1 ms": 0, "first answer > 5 ms": 0, "state age p99 > 5 ms": 0, "goal error > 1e-3": 0}
     for k in range(count):
         loop = RealtimeLoop(Path(workdir) / f"startup{k}")
         try:
@@ -102,7 +103,10 @@ def startups(load, count, workdir):
             log = loop.controller.stderr
             bad = "UNSTABLE" in log or "commanding stopped" in log or "fallback" in log
             warned += bad
-            failed += first > 1.0 or np.percentile(ages, 99) > 5.0 or error > 1e-3
+            for target, missed in (("first answer > 1 ms", first > 1.0), ("first answer > 5 ms", first > 5.0),
+                                   ("state age p99 > 5 ms", np.percentile(ages, 99) > 5.0),
+                                   ("goal error > 1e-3", error > 1e-3)):
+                failed[target] += bool(missed)
             worst = {"first answer ms": max(worst["first answer ms"], first),
                      "state age p99 ms": max(worst["state age p99 ms"], float(np.percentile(ages, 99))),
                      "goal error rad": max(worst["goal error rad"], error)}
@@ -142,7 +146,8 @@ def main():
             if args.startups:
                 worst, warned, failed = startups(load, args.startups, workdir / f"startups_{load}")
                 summary.append(f"  {load:4s} {args.startups} start-ups, worst: " + ", ".join(
-                    f"{k} {v:.3g}" for k, v in worst.items()) + f"; failed a target: {failed}; warned: {warned}")
+                    f"{k} {v:.3g}" for k, v in worst.items()) + "; start-ups with " + ", ".join(
+                    f"{k}: {v}" for k, v in failed.items()) + f"; with a rate / gain warning: {warned}")
         finally:
             if hog is not None:
                 hog.__exit__(None, None, None)
