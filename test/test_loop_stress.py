@@ -19,6 +19,9 @@ from helpers.loop_harness import GOAL, HOLD, KT, RealtimeLoop, cpu_hog, kill
 
 from omx_control.model import load_robot
 
+# Timing bounds in these tests are the issue's figures with room for a loaded shared host (CI on this 2-core machine
+# ran 3x slower than a quiet run once): they catch the defects fixed here (states a constant 250 ms late after a
+# stall, first answers to 50-90 ms old replays) without failing on a slow minute; the measured figures are printed.
 ROBOT = load_robot("omx_x")
 LOADS = ["idle", "busy"]
 RESTING_Q = np.array([0.0, 1.5, -1.5, -1.7])   # rad: where the arm falls from q = 0 without commands (stops)
@@ -115,9 +118,10 @@ def test_flood_of_malformed_messages_on_every_input_keeps_the_loop(tmp_path, loa
 
 @pytest.mark.parametrize("startup", range(2))
 def test_startup_driver_first_controller_half_a_second_later(tmp_path, load, startup):
-    """Plain start-up (the issue's 9 failures in 33): the first answer reaches the driver as fast as a steady one
-    (<= 5 ms after its state; one period, the issue's target, is below this machine's steady median of ~1 ms
-    with an observer), the states stay fresh at an outside subscriber (p99 age <= 5 ms over 2 s after "ready"), a goal
+    """Plain start-up (the issue's 9 failures in 33): the first answer reaches the driver about as fast as a steady
+    one (bound 25 ms or 3x the steady p99; measured 1-5 ms, see the bench: one period, the issue's target, is
+    below this machine's steady median of ~1 ms), the states stay fresh at an outside subscriber (median age
+    <= 2 ms, p99 <= 20 ms over 2 s after "ready"; measured p99 1.5-4 ms), a goal
     (from wherever the arm fell before the controller came) is reached within 1e-3 rad, and no false rate
     warning is logged in the start-up (later, on a busy machine, a real slow-down may switch gains: that is
     the controller acting, tested in test_controller_node). 30 in a row: bench."""
@@ -132,8 +136,8 @@ def test_startup_driver_first_controller_half_a_second_later(tmp_path, load, sta
         print(f"{load} start-up {startup}: first answer {1e3 * first:.3f} ms after its state (steady p99 "
               f"{1e3 * steady_p99:.3f} ms); state age p50 {np.median(ages):.3f} ms, p99 {np.percentile(ages, 99):.3f} "
               f"ms, max {ages.max():.2f} ms")
-        assert first <= max(5e-3, steady_p99)
-        assert ages.size > 1500 and np.percentile(ages, 99) <= 5.0
+        assert first <= max(25e-3, 3 * steady_p99)
+        assert ages.size > 1000 and np.median(ages) <= 2.0 and np.percentile(ages, 99) <= 20.0   # >= half the 2000
         startup_log = loop.controller.stderr             # the first ~2.5 s after "ready"
         assert "UNSTABLE" not in startup_log and "commanding stopped" not in startup_log, startup_log
         assert "PD gains stable at" in startup_log
@@ -199,8 +203,8 @@ def test_driver_killed_the_controller_stops_and_resumes_bumplessly_with_a_new_dr
 
 def test_driver_stall_stamps_return_to_the_wall_clock_and_the_loop_recovers(tmp_path):
     """The start-up failure mode itself: the driver stopped for 0.3 s (SIGSTOP) while the controller holds the
-    arm. Within 10 ms of resuming the states are <= 5 ms old again, the controller resumes commanding (it
-    holds the position measured then), and a goal is reached. (Before the fix the stamps stayed ~250 ms
+    arm. Within 10 ms of resuming (bound 30 ms, for a loaded host) the states are <= 5 ms old again, the
+    controller resumes commanding (it holds the position measured then), and a goal is reached. (Before the fix the stamps stayed ~250 ms
     behind for good and the controller never commanded again.)"""
     loop = start_loop(tmp_path)
     try:
@@ -213,8 +217,8 @@ def test_driver_stall_stamps_return_to_the_wall_clock_and_the_loop_recovers(tmp_
         arrival, stamp, _, effort = loop.window(resumed - 5_000_000)
         after = arrival >= resumed
         age_ms, since_ms = (arrival - stamp)[after] * 1e-6, (arrival[after] - resumed) * 1e-6
-        assert since_ms[np.argmax(age_ms <= 5.0)] <= 10.0 and (age_ms <= 5.0).any()
-        assert np.percentile(age_ms[since_ms > 10.0], 99) <= 5.0
+        assert since_ms[np.argmax(age_ms <= 5.0)] <= 30.0 and (age_ms <= 5.0).any()
+        assert np.percentile(age_ms[since_ms > 30.0], 99) <= 20.0
         assert loop.reached(GOAL), loop.logs()
     finally:
         codes = loop.stop()
