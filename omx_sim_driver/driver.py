@@ -180,11 +180,13 @@ class AnswerLatency:
 class CommandOutcome:
     """Result of one command message: `answers` = it answers the pending lockstep state or, in realtime, the
     newest published sample (integrate the next period now); `sample` = the index of the published sample
-    its stamp names (realtime, else None); `reason`/`detail` name why it was rejected (None when accepted)."""
+    its stamp names (realtime, else None); `reason`/`detail` name why it was rejected (None when accepted);
+    `notice`: a one-time warning for an accepted command (the first one while the torque is off)."""
     answers: bool = False
     reason: str | None = None
     detail: str = ""
     sample: int | None = None
+    notice: str | None = None
 
 
 class DriverCore:
@@ -240,6 +242,7 @@ class DriverCore:
         self.skipped_periods = 0                 # realtime: missed periods not simulated (after stalls)
         self.ahead = False                       # realtime: the period after it is already integrated
         self.accepted = 0
+        self._torque_off_noticed = False    # the torque-off notice went with a command since the last disable
         self.timeouts = 0
         self.rejections: Counter = Counter()
 
@@ -325,6 +328,12 @@ class DriverCore:
             outcome.reason, outcome.detail = REFUSED, f"joints {bad}: call ~/reboot or ~/torque_enable"
         else:
             self.accepted += 1
+        off = ~self.servos.torque_enabled
+        if off.any() and not self._torque_off_noticed:
+            # the register takes the write (as the servo's RAM does) but the motor is not driven: say so once
+            self._torque_off_noticed = True
+            outcome.notice = (f"goal_{kind} received while the torque is off on "
+                              f"{[self.joints[i] for i in np.flatnonzero(off)]}: no output until ~/torque_enable true")
         return outcome
 
     def unreadable(self, kind: str, detail: str) -> CommandOutcome:
@@ -344,8 +353,12 @@ class DriverCore:
         return True, "rebooted" + (f", cleared hardware errors {', '.join(cleared)}" if cleared else "")
 
     def torque_enable(self, enable: bool) -> tuple[bool, str]:
-        """~/torque_enable (SetBool)."""
-        return self.servos.set_torque_enable(bool(enable))
+        """~/torque_enable (SetBool). Disabling: the servos take goal writes but drive no current; the first
+        command after it carries a one-time notice (`CommandOutcome.notice`)."""
+        ok, message = self.servos.set_torque_enable(bool(enable))
+        if ok and not enable:
+            self._torque_off_noticed = False
+        return ok, message
 
     # ------------------------------------------------------------------------------------ reporting
     def sample(self):

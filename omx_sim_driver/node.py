@@ -215,6 +215,8 @@ class DriverNode(Node):
                 self._ready = self.state_message()
         if outcome.reason is not None:
             self.warnings.note(f"goal_{kind} rejected: {outcome.reason}", outcome.detail)
+        if outcome.notice is not None:
+            self.warnings.note("torque off", outcome.notice)    # logged by the warnings' timer, not in this callback
 
     # --------------------------------------------------------------------------------------- services
     def on_reboot(self, _request, response):
@@ -245,6 +247,7 @@ class DriverNode(Node):
             info.update(self.scheduler.stats())
             info.update(self.latency.stats(self.scheduler.ticks + 1))   # one sample per tick + the one out
             info["realtime_priority"] = self.priority_status
+            info["spin_wait_s"] = self._spin_ns * 1e-9          # in effect: spin_wait, at most half a period
             if "refused" in self.priority_status and not getattr(self, "_priority_warned", False):
                 self._priority_warned = True
                 self.warnings.note("realtime_priority refused", self.priority_status)

@@ -1,7 +1,8 @@
 """Shared pytest fixtures: an isolated ROS graph per test session, processes, and a probe node.
 
-- Session isolation (at import, before any rclpy.init): ``ROS_DOMAIN_ID`` = random in [1, 101]
-  seeded from pid and time, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``ROS_LOCALHOST_ONLY``
+- Session isolation (at import, before any rclpy.init): ``ROS_DOMAIN_ID`` = a free id in [1, 101]
+  held (flock) for the session, so concurrent sessions on this host never share one (helpers/domains.py),
+  ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``ROS_LOCALHOST_ONLY``
   removed. Child processes inherit it (and the PyPI wheels' bootstrap variables, so they skip the
   ~1 s re-exec).
 - ``launch(executable, *args, env=None) -> Proc``: start a console script from the venv's bin/
@@ -16,7 +17,6 @@ from __future__ import annotations
 
 import atexit
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -32,12 +32,19 @@ REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 
 
+_SESSION_DOMAIN = None    # helpers.domains.HeldDomain: this session's ROS domain, held until the process ends
+
+
 def _isolate_ros_graph() -> int:
-    """Pick this session's ROS domain (idempotent: keeps one already chosen by this process)."""
-    if os.environ.get("_OMX_TEST_DOMAIN_PID") != str(os.getpid()):
-        rng = random.Random(os.getpid() * 1_000_003 + time.time_ns())
-        os.environ["ROS_DOMAIN_ID"] = str(rng.randint(1, 101))
-        os.environ["_OMX_TEST_DOMAIN_PID"] = str(os.getpid())
+    """Hold this session's ROS domain (idempotent: keeps the one this process holds): a free id in [1, 101]
+    (ROS 2's safe range on Linux, 0 excluded), locked for the session so no concurrent session on this host
+    picks it (helpers/domains.py)."""
+    global _SESSION_DOMAIN
+    if _SESSION_DOMAIN is None:
+        from helpers.domains import hold_domain
+
+        _SESSION_DOMAIN = hold_domain()
+        os.environ["ROS_DOMAIN_ID"] = str(_SESSION_DOMAIN.id)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
     return int(os.environ["ROS_DOMAIN_ID"])

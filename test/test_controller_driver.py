@@ -5,7 +5,6 @@ independent of machine load); controller `omx_controller`. Times are the driver'
 """
 import math
 import os
-import random
 import sys
 import time
 from pathlib import Path
@@ -13,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import REPO, Probe, Proc, set_parameters_request
+from helpers.domains import hold_domain
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import SetParameters
 from scipy.optimize import fsolve
@@ -38,9 +38,10 @@ def start(tmp_path, tag, executable, *args, env=None):
 
 
 def private_domain():
-    """A ROS domain outside conftest's session range [1, 101]: several developers' test sessions
-    share this host, and a loop that hears another session's driver is not this test's loop."""
-    return random.Random(os.getpid() * 7919 + time.time_ns()).randint(102, 232)
+    """A ROS domain of its own (helpers/domains.py: a free id in [1, 101], held until released): the module's
+    loop stays up while other tests here start their own, and a loop that hears another loop's driver is not
+    this test's loop."""
+    return hold_domain()
 
 
 def driver_args(rate=RATE, *extra):
@@ -56,7 +57,8 @@ class Loop:
     def __init__(self, tmp_path, controller_args=(), rate=RATE, goal_first=None,
                  record_references=True):
         tmp_path.mkdir(parents=True, exist_ok=True)
-        self.domain = private_domain()
+        self.held = private_domain()
+        self.domain = self.held.id
         saved = os.environ["ROS_DOMAIN_ID"]
         os.environ["ROS_DOMAIN_ID"] = str(self.domain)  # read by the probe's rclpy.init only
         try:
@@ -74,6 +76,7 @@ class Loop:
                 if proc is not None:
                     proc.stop()
             self.probe.close()
+            self.held.release()
             raise
 
     def _start(self, tmp_path, controller_args, rate, goal_first, record_references):
@@ -106,6 +109,7 @@ class Loop:
     def close(self):
         codes = [self.controller.stop(), self.driver.stop()]
         self.probe.close()
+        self.held.release()
         return codes
 
     def goal(self, q, wait=True):

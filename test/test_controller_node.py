@@ -160,15 +160,19 @@ def test_each_state_is_answered_once_with_its_stamp_or_skipped_for_a_newer_one(p
     assert int(after["unanswered_samples"]) - int(before["unanswered_samples"]) == len(stamps) - len(answered)
 
 
+def latest_loop_values(probe):
+    """The controller's latest diagnostics status "pdgc_controller: loop" as {key: value} (None before one)."""
+    for array in reversed(list(probe.diagnostics)):
+        for status in array.status:
+            if status.name.endswith(": loop"):
+                return {kv.key: kv.value for kv in status.values} | {"_message": status.message}
+    return None
+
+
 def loop_values(probe, condition, timeout=5.0):
-    """The controller's latest diagnostics status "pdgc_controller: loop" as {key: value}, once `condition`
-    holds for it (it is published at 1 Hz)."""
+    """`latest_loop_values` once `condition` holds for it (it is published at 1 Hz)."""
     def latest():
-        for array in reversed(list(probe.diagnostics)):
-            for status in array.status:
-                if status.name.endswith(": loop"):
-                    return {kv.key: kv.value for kv in status.values} | {"_message": status.message}
-        return None
+        return latest_loop_values(probe)
     assert probe.wait_until(lambda: latest() is not None and condition(latest()), timeout), latest()
     return latest()
 
@@ -206,9 +210,9 @@ def test_bad_joint_states_are_skipped_and_reported(probe, controller, names, pos
     probe.clear()
     stamp = probe.now_ns()
     probe.states.publish(joint_state(names, stamp, position=position, velocity=[0.0] * len(position)))
-    probe.spin(0.2)
-    assert not [m for m in probe.received["goal_current"] if stamp_to_ns(m.header.stamp) == stamp]
+    # the refusal is the positive event that proves the controller read this state (a dead node logs nothing)
     assert wait_for_log(controller, f"bad joint_states skipped ({reason}", timeout=3.0), controller.stderr
+    assert not [m for m in probe.received["goal_current"] if stamp_to_ns(m.header.stamp) == stamp]
     assert probe.exchange(np.zeros(4)) is not None  # still alive and answering
 
 
@@ -318,8 +322,7 @@ def test_stale_states_stop_commands_and_fresh_ones_resume_bumplessly(probe, cont
     assert np.array(msg.effort) * KT == pytest.approx(ROBOT.gravity(q_back), abs=1e-9)
     assert wait_for_log(controller, "fresh joint_states again", timeout=3.0)
     # silence longer than stale_timeout is detected by the timer, and resume holds again
-    probe.spin(0.6)
-    assert controller.stderr.count("commanding stopped") >= 2
+    assert probe.wait_until(lambda: controller.stderr.count("commanding stopped") >= 2, 3.0), controller.stderr
     msg = probe.exchange(np.zeros(4))
     assert np.array(msg.effort) * KT == pytest.approx(ROBOT.gravity(np.zeros(4)), abs=1e-9)
     assert probe.set_parameters(stale_timeout=30.0)[0].successful
@@ -364,7 +367,7 @@ def test_too_low_an_answered_rate_switches_to_fallback_gains_and_back(probe, con
     q = np.array([0.01, -0.02, 0.015, -0.01])
     msg = probe.exchange(q, stamp_ns=stamp)
     ref = probe.reference_for(msg)
-    used_kp, used_kd = np.array(eval(status["kp"])), np.array(eval(status["kd"]))
+    used_kp = np.array(eval(status["kp"]))              # dq = 0: kd does not enter
     expected = np.clip(ROBOT.gravity(q) + used_kp * (np.array(ref.position) - q), -4, 4)
     assert np.array(msg.effort) * KT == pytest.approx(expected, abs=1e-5)
     assert controller.stderr.count("switched to fallback gains") == 1
@@ -387,6 +390,11 @@ def test_commands_acting_late_switch_to_fallback_gains(probe, controller):
     def run(lag, count):
         nonlocal stamp
         for k in range(count):
+            # each exchange waits for its answer (ms on a loaded host) while the stamps advance 0.25 ms: keep the
+            # sample clock within 1 s of the wall clock (a rare jump is one outlier of the median step), else the
+            # states end up older than stale_timeout and are no longer answered
+            if probe.now_ns() - stamp > 1_000_000_000:
+                stamp = probe.now_ns()
             previous = answers.get(stamp - lag * 250_000)
             q = 1e-4 * np.array([np.sin(k), np.cos(k), np.sin(2 * k), np.cos(3 * k)])   # distinct commands
             msg = probe.exchange(q, stamp_ns=stamp) if previous is None else None
@@ -402,9 +410,14 @@ def test_commands_acting_late_switch_to_fallback_gains(probe, controller):
     status = loop_values(probe, lambda v: v["command_delay_periods"] == "2")
     assert "switched to fallback gains" in controller.stderr.split("back to the configured gains")[-1]
     assert float(eval(status["kd"])[3]) < 0.4937
-    run(1, 1500)
-    assert loop_values(probe, lambda v: v["gains"] == "configured" and v["command_delay_periods"] == "0",
-                       timeout=10.0)
+    def back(v):
+        return v["gains"] == "configured" and v["command_delay_periods"] == "0"
+    for _ in range(10):                                   # 1 s of faster timing (BETTER_CHECKS), then diagnostics
+        run(1, 300)
+        latest = latest_loop_values(probe)
+        if latest is not None and back(latest):
+            break
+    assert loop_values(probe, back, timeout=10.0)
     assert probe.set_parameters(fallback_gains=False)[0].successful
 
 
@@ -458,3 +471,149 @@ def test_stalled_lockstep_driver_resumes_with_the_goal_kept(launch):
         assert wait_for_log(proc, "keeping the goal", timeout=3.0), proc.stderr
     finally:
         probe.close()
+
+
+# ------------------------------------------------------------------------------ non-default settings (issue 12)
+def test_torque_constant_and_torque_limit_set_at_runtime_shape_the_command(probe, controller):
+    """DESIGN §5: goal_current = sat(u, torque_limit) / torque_constant. With k_t = 2.0 N·m/A and |u| <= 1.5 N·m
+    (both set through the parameter service) a saturating state gives ±0.75 A, an inner one u / 2.0, and the
+    effort interface sends u itself; the defaults (1.78, 4.0) give other numbers, so a controller ignoring either
+    setting fails here."""
+    kp = np.array([27.2611, 27.9522, 19.1607, 21.2494])
+    assert all(r.successful for r in probe.set_parameters(torque_constant=2.0, torque_limit=1.5))
+    try:
+        q = np.array([0.5, -0.5, 0.5, -0.5])                 # far from the held 0: saturates at 1.5
+        msg = probe.exchange(q)
+        u = np.clip(ROBOT.gravity(q) + kp * (0.0 - q), -1.5, 1.5)
+        assert np.abs(u).max() == 1.5
+        assert np.array(msg.effort) == pytest.approx(u / 2.0, abs=1e-12)
+        assert np.array(probe.reference_for(msg).effort) == pytest.approx(u, abs=1e-12)
+        q = np.array([0.01, -0.01, 0.01, -0.01])             # inside the limit
+        u = ROBOT.gravity(q) + kp * (0.0 - q)
+        assert np.abs(u).max() < 1.5
+        assert np.array(probe.exchange(q).effort) == pytest.approx(u / 2.0, abs=1e-12)
+        assert probe.set_parameters(command_interface="effort")[0].successful
+        msg = probe.exchange(q, topic="goal_effort")
+        assert np.array(msg.effort) == pytest.approx(u, abs=1e-12)
+    finally:
+        assert all(r.successful for r in probe.set_parameters(torque_constant=1.78, torque_limit=4.0,
+                                                               command_interface="current"))
+
+
+def pose_message(position, pitch):
+    """A goal_pose at `position` (m, world) with the gripper pitched `pitch` rad (yaw towards the target)."""
+    msg = PoseStamped()
+    msg.header.frame_id = "world"
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, position)
+    yaw = math.atan2(position[1], position[0])
+    cy, sy, cp, sp = math.cos(yaw / 2), math.sin(yaw / 2), math.cos(pitch / 2), math.sin(pitch / 2)
+    o = msg.pose.orientation
+    o.w, o.x, o.y, o.z = cy * cp, -sy * sp, cy * sp, sy * cp
+    return msg
+
+
+def test_elbow_down_selects_the_other_ik_branch_for_goal_pose(probe, controller):
+    """Seed 000 eqs. 16–24: a reachable pose has an elbow-up and an elbow-down solution; with `elbow: down` the
+    reference is the elbow-down one (FK of it is the target, and it differs from elbow-up by > 0.1 rad). The OM-X's
+    joint3 limits [-1.5, 1.4] rad leave both branches only for a few poses, stretched forward like this one."""
+    target, pitch = np.array([0.35, 0.0, 0.21]), -0.8
+    up, down = (ROBOT.ik(target, pitch, elbow=e) for e in ("up", "down"))
+    assert np.abs(up - down).max() > 0.1
+    assert probe.set_parameters(elbow="down")[0].successful
+    try:
+        probe.goal_pose.publish(pose_message(target, pitch))
+        assert wait_for_log(controller, "goal_pose (0.3500, 0.0000, 0.2100) m", timeout=5.0), controller.stderr
+        ref = probe.reference_for(probe.exchange(np.zeros(4)))
+        assert np.array(ref.position) == pytest.approx(down, abs=1e-9)
+        position, reached_pitch = ROBOT.fk(np.array(ref.position))
+        assert position == pytest.approx(target, abs=1e-9) and reached_pitch == pytest.approx(pitch, abs=1e-9)
+    finally:
+        probe.goal.publish(joint_state(NAMES, probe.now_ns(), position=np.zeros(4)))
+        assert wait_for_log(controller, "goal [0. 0. 0. 0.] accepted", timeout=5.0)
+        assert probe.set_parameters(elbow="up")[0].successful
+
+
+def test_trajectory_with_a_header_stamp_starts_at_that_sample_time(probe, controller):
+    """A trajectory stamped 0.5 s ahead of the samples' clock: time_from_start counts from that stamp, so the
+    reference holds until then and reaches the point 0.5 s after it (0.2 rad on joint1 at time_from_start 0.5)."""
+    probe.goal.publish(joint_state(NAMES, probe.now_ns(), position=np.zeros(4)))
+    assert wait_for_log(controller, "goal [0. 0. 0. 0.] accepted", timeout=5.0)
+    base = probe.now_ns()
+    assert probe.exchange(np.zeros(4), stamp_ns=base) is not None
+    traj = JointTrajectory()
+    traj.joint_names = NAMES
+    point = JointTrajectoryPoint()
+    point.positions = [0.2, 0.0, 0.0, 0.0]
+    point.time_from_start.nanosec = 500_000_000
+    traj.points.append(point)
+    start_ns = base + 500_000_000
+    traj.header.stamp.sec, traj.header.stamp.nanosec = divmod(start_ns, 1_000_000_000)
+    before = controller.stderr.count("trajectory of 1 points accepted")
+    probe.trajectory.publish(traj)
+    assert probe.wait_until(lambda: controller.stderr.count("trajectory of 1 points accepted") > before, 5.0), \
+        controller.stderr
+    refs = {}
+    for offset_ms in (250, 500, 750, 1000, 1100):              # sample time after `base`
+        msg = probe.exchange(np.zeros(4), stamp_ns=base + offset_ms * 1_000_000)
+        refs[offset_ms] = np.array(probe.reference_for(msg).position)
+    assert refs[250] == pytest.approx(np.zeros(4), abs=1e-12)       # before the stamp: held
+    assert refs[500] == pytest.approx(np.zeros(4), abs=1e-12)       # at the stamp: the segment starts
+    assert 0.0 < refs[750][0] < 0.2                                 # under way
+    assert refs[1000] == pytest.approx([0.2, 0.0, 0.0, 0.0], abs=1e-12)
+    assert refs[1100] == pytest.approx([0.2, 0.0, 0.0, 0.0], abs=1e-12)
+    probe.goal.publish(joint_state(NAMES, probe.now_ns(), position=np.zeros(4)))
+    assert probe.wait_until(lambda: controller.stderr.count("goal [0. 0. 0. 0.] accepted") >= 2, 5.0)
+    # the next tests stamp their states with the wall clock: let it pass the last sample time used here
+    assert probe.wait_until(lambda: probe.now_ns() > base + 1_200_000_000, 5.0)
+
+
+def test_a_gain_change_is_checked_again_at_the_measured_rate(probe, controller):
+    """Issue 11 / stability.check_sample_rate: states at 4 kHz of sample time; kd raised to 0.4 on joint4 (kd·T/m_eff
+    far above 2 at 4 kHz: the sampled loop is unstable) -> the controller warns UNSTABLE at 4000 Hz after the
+    change (fallback_gains is off in this module), and "stable" once the ISE kd is back."""
+    kd = [1.1672, 1.0416, 1.2212, 0.4937]
+    stamp = publish_states_at(probe, probe.now_ns(), 250_000, 600)
+    warned = controller.stderr.count("UNSTABLE at 4000 Hz")
+    assert probe.set_parameters(kd=[1.1672, 1.0416, 1.2212, 40.0])[0].successful
+    try:
+        for _ in range(10):                                  # until judged (10 Hz housekeeping, steady window)
+            stamp = publish_states_at(probe, stamp, 250_000, 200)
+            if controller.stderr.count("UNSTABLE at 4000 Hz") > warned:
+                break
+        assert controller.stderr.count("UNSTABLE at 4000 Hz") > warned, controller.stderr[-3000:]
+        assert "fallback_gains is off" in controller.stderr.split("UNSTABLE at 4000 Hz")[-1]
+    finally:
+        assert probe.set_parameters(kd=kd)[0].successful
+    stable = controller.stderr.count("PD gains stable at 4000 Hz")
+    for _ in range(10):
+        stamp = publish_states_at(probe, stamp, 250_000, 200)
+        if controller.stderr.count("PD gains stable at 4000 Hz") > stable:
+            break
+    assert controller.stderr.count("PD gains stable at 4000 Hz") > stable, controller.stderr[-3000:]
+
+
+def test_a_goal_received_before_the_first_state_is_applied_at_the_first(launch):
+    """A goal (latched, as omx_goal sends it) that arrives before any joint_states is kept and applied at the first
+    sample: the first command already steps towards it (u = G(θ) + Kp (θd − θ) − Kd θ̇ with θd = the goal), it
+    does not hold the first position."""
+    kp = np.array([27.2611, 27.9522, 19.1607, 21.2494])
+    proc = launch("omx_controller", "--ros-args", "-r", "__ns:=/early", "-p", "fallback_gains:=false",
+                  "-p", f"kp:={kp.tolist()}", "-p", "kd:=[1.1672, 1.0416, 1.2212, 0.4937]")
+    probe = ControllerProbe("/early")
+    try:
+        assert wait_for_log(proc, "ready", 30.0), proc.stderr
+        assert probe.wait_for_subscribers(probe.goal, timeout=20.0)
+        goal = np.array([0.1, -0.1, 0.1, -0.1])
+        probe.goal.publish(joint_state(NAMES, 0, position=goal))
+        assert wait_for_log(proc, "received before any joint_states: applied at the first", 10.0), proc.stderr
+        assert probe.wait_for_subscribers(probe.states, timeout=20.0)
+        q = np.array([0.02, 0.0, 0.0, 0.0])
+        assert probe.retry_until(lambda: probe.publish_state(q), lambda: len(probe.received["goal_current"]) > 0,
+                                 10.0), proc.stderr
+        msg = probe.received["goal_current"][0]
+        expected = np.clip(ROBOT.gravity(q) + kp * (goal - q), -4.0, 4.0)
+        assert np.array(msg.effort) * KT == pytest.approx(expected, abs=1e-9)
+        assert np.array(probe.reference_for(msg).position) == pytest.approx(goal, abs=1e-12)
+    finally:
+        probe.close()
+    assert proc.stop() == 0

@@ -114,13 +114,23 @@ def test_wait_times_out_with_exit_1_when_the_arm_cannot_settle(loop):
     assert "not settled within 0.0001 after 6 s" in result.stderr
 
 
-def test_ctrl_c_while_waiting_stops_cleanly(loop):
-    proc = subprocess.Popen([str(BIN / "omx_goal"), "joint", "0.1", "0.1", "0.1", "0.1", "--wait",
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl_c", "sigterm"])
+def test_ctrl_c_while_waiting_exits_0_without_a_traceback(loop, signum):
+    """README (omx_goal section) and omx_goal's docstring: Ctrl-C (and SIGTERM) stop cleanly with exit 0
+    (DESIGN §3 allows 130 or 0; the README promises 0). The signal arrives while --wait is watching: the goal
+    has reached the controller (the arm is moving to it) and 1e-12 rad is never met."""
+    goal = np.array([0.1, 0.1, 0.1, 0.1]) if signum == signal.SIGINT else np.array([-0.1, 0.2, 0.0, 0.1])
+    proc = subprocess.Popen([str(BIN / "omx_goal"), "joint", *map(str, goal), "--wait",
                              "--tolerance", "1e-12", "--timeout", "60"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=loop.env)
-    time.sleep(4.0)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=20)
-    assert proc.returncode in (0, 130)
-    assert "Traceback" not in err
+    try:
+        # positive event: the arm is within 0.05 rad of this goal, so omx_goal has published it and is waiting
+        assert loop.probe.wait_until(
+            lambda: np.abs(np.array(loop.states[-1].position) - goal).max() < 0.05, 40.0)
+        assert proc.poll() is None
+    finally:
+        proc.send_signal(signum)
+        out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err and "settled" not in out

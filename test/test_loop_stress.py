@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from helpers.loop_harness import GOAL, HOLD, KT, RealtimeLoop, cpu_hog, kill
+from helpers.loop_harness import GOAL, HOLD, RealtimeLoop, cpu_hog, kill
 
 from omx_control.model import load_robot
 

@@ -33,15 +33,16 @@ def test_eq6_fk_matches_urdf_chain_frame_placement_to_1e9_m(omx, configurations)
         x_axis = placement.rotation[:, 0]
         worst_pitch = max(worst_pitch, abs(np.arctan2(-x_axis[2], np.hypot(x_axis[0], x_axis[1])) - th)
                           if abs(th) < np.pi / 2 - 1e-6 else 0.0)
-    assert worst_p <= 1e-9
-    assert worst_pitch <= 1e-9
-    assert np.allclose(pitch, configurations[:, 1:].sum(axis=1), atol=1e-12)
+    # measured 1.7e-16 m, 4.4e-16 rad, 8.9e-16 rad
+    assert worst_p <= 1e-14
+    assert worst_pitch <= 1e-14
+    assert np.allclose(pitch, configurations[:, 1:].sum(axis=1), rtol=0, atol=1e-13)
 
 
 def test_fk_of_upright_pose_is_the_urdf_zero(omx):
     """q = 0 (seed 000 Fig. 1): EE at x = 0.012 + 0.024 + 0.124 + 0.126, z = 0.017 + 0.0595 + 0.128."""
     position, pitch = omx.fk(np.zeros(4))
-    assert np.allclose(position, [0.286, 0.0, 0.2045], atol=1e-12)
+    assert np.allclose(position, [0.286, 0.0, 0.2045], rtol=0, atol=1e-15)       # measured 5.6e-17 m
     assert pitch == 0.0
 
 
@@ -68,28 +69,55 @@ def _elbow_of(omx, q):
     return "up" if omx.kinematics.to_dh(q)[2] <= 0.0 else "down"
 
 
-def test_eq7_24_ik_inverts_fk_on_the_matching_branch(omx, configurations):
-    """ik(fk(q)) = q to 1e-9 rad for configurations reaching forward (the paper's θ1 = atan2(Y, X), eq. 7) and
-    away from the elbow singularity (|sin θ3| > 1e-2, where the branch is defined)."""
+# The IK's singular set (seed 000 eqs. 7, 16): θ1 = atan2(Y, X) is undefined with the end effector on the joint-1
+# axis, and the two elbow branches of eq. (16) merge with the elbow fully stretched or folded (sin θ3 = 0).
+SINGULAR_REACH_M = 1e-2        # |horizontal distance of the end effector from the joint-1 axis| <= 1 cm
+SINGULAR_SIN_THETA3 = 1e-2     # |sin θ3| <= 0.01: elbow within 0.57° of stretched / folded
+
+
+def _singular(omx, q):
     kin = omx.kinematics
+    dh = kin.to_dh(q)
+    reach = kin.a4 * np.cos(dh[1:].sum()) + kin.a3 * np.cos(dh[1] + dh[2]) + kin.a2 * np.cos(dh[1])
+    return abs(reach) <= SINGULAR_REACH_M or abs(np.sin(dh[2])) <= SINGULAR_SIN_THETA3, reach
+
+
+def test_eq7_24_ik_inverts_fk_on_the_matching_branch(omx, configurations):
+    """For every q of 1000 uniform over the joint limits and outside the singular set above,
+    ik(fk(q), elbow_of(q)) never raises and reaches the pose: |fk(ik) − fk(q)| <= 1e-13 m / rad (measured
+    1.3e-15); for q reaching forward (eq. 7's θ1 = atan2(Y, X) is q1's) it returns q itself within 1e-11 rad
+    (measured 1.6e-13). Leaning back (reach < 0) the IK may return the mirror pose through the forward azimuth
+    (documented in DHKinematics.ik), on the requested elbow branch."""
     position, pitch = omx.fk(configurations)
-    checked = 0
+    forward = backward = 0
+    worst_joint = worst_task = 0.0
     for q, p, th in zip(configurations, position, pitch):
-        dh = kin.to_dh(q)
-        reach = kin.a4 * np.cos(dh[1:].sum()) + kin.a3 * np.cos(dh[1] + dh[2]) + kin.a2 * np.cos(dh[1])
-        if reach <= 1e-3 or abs(np.sin(dh[2])) <= 1e-2:
+        singular, reach = _singular(omx, q)
+        if singular:
             continue
-        solution = omx.ik(p, th, elbow=_elbow_of(omx, q))
-        assert np.abs(solution - q).max() <= 1e-9, (q, solution)
-        checked += 1
-    assert checked > 0.5 * N_SAMPLES
+        elbow = _elbow_of(omx, q)
+        solution = omx.ik(p, th, elbow=elbow)                     # must not raise
+        p2, th2 = omx.fk(solution)
+        worst_task = max(worst_task, np.abs(p2 - p).max(), abs(np.angle(np.exp(1j * (th2 - th)))))
+        assert _elbow_of(omx, solution) == elbow
+        if reach > 0:
+            worst_joint = max(worst_joint, np.abs(np.angle(np.exp(1j * (solution - q)))).max())
+            forward += 1
+        else:
+            backward += 1
+    assert worst_task <= 1e-13
+    assert worst_joint <= 1e-11
+    assert forward >= 700 and backward >= 200                     # measured 741 and 224 of 1000
 
 
 def test_ik_solutions_reach_the_target_for_every_reachable_pose(omx, configurations):
-    """Whatever branch the IK returns (arm leaning back: θ1 + π), fk(ik(x)) = x within 1e-9 m."""
+    """Whatever branch the IK returns (arm leaning back: θ1 + π), fk(ik(x)) = x. Every pose fk(q) is reached
+    on at least one elbow branch (q's own); the other branch may need a joint beyond its limits (the IK then
+    says so): 321 of the 600 (pose, elbow) pairs are reached here, 21 poses on both branches."""
     position, pitch = omx.fk(configurations)
     reached = 0
     for p, th in zip(position[:300], pitch[:300]):
+        branches = 0
         for elbow in ("up", "down"):
             try:
                 q = omx.ik(p, th, elbow=elbow)
@@ -97,21 +125,23 @@ def test_ik_solutions_reach_the_target_for_every_reachable_pose(omx, configurati
                 assert "limits" in str(exc)
                 continue
             p2, th2 = omx.fk(q)
-            assert np.abs(p2 - p).max() <= 1e-9
-            assert abs(np.angle(np.exp(1j * (th2 - th)))) <= 1e-9
+            assert np.abs(p2 - p).max() <= 1e-13                       # measured 1.7e-16 m
+            assert abs(np.angle(np.exp(1j * (th2 - th)))) <= 1e-13     # measured 1.1e-15 rad
             reached += 1
-    assert reached >= 300
+            branches += 1
+        assert branches >= 1
+    assert reached == 321
 
 
 def test_ik_on_the_base_axis_uses_eq11_or_theta1_zero(omx):
     """cos θ1 = 0 (target on the y axis) needs eq. (11); a target above the base takes θ1 = 0."""
     q = np.array([np.pi / 2, -0.3, 0.2, 0.4])
     p, th = omx.fk(q)
-    assert np.allclose(omx.ik(p, th, elbow=_elbow_of(omx, q)), q, atol=1e-9)
+    assert np.allclose(omx.ik(p, th, elbow=_elbow_of(omx, q)), q, rtol=0, atol=1e-13)   # measured 7.2e-16 rad
     above = omx.kinematics.base_offset + np.array([0.0, 0.0, 0.40])
     q_above = omx.ik(above, -np.pi / 2, elbow="up")
     assert q_above[0] == 0.0
-    assert np.allclose(omx.fk(q_above)[0], above, atol=1e-9)
+    assert np.allclose(omx.fk(q_above)[0], above, rtol=0, atol=1e-14)                   # measured 1.4e-17 m
 
 
 @pytest.mark.parametrize("position, pitch, reason", [
@@ -154,5 +184,6 @@ def test_planar_ik_inverts_fk(name):
         p, _ = robot.fk(q)
         elbow = "up" if chain[1] >= 0 else "down"
         solution = robot.ik(p, elbow=elbow)
-        assert np.allclose(robot.fk(solution)[0], p, atol=1e-9)
-        assert np.allclose(np.angle(np.exp(1j * (robot.to_chain(solution) - chain))), 0.0, atol=1e-9)
+        # measured 7.8e-16 m and 1.3e-14 rad (|sin q2| down to 1e-2)
+        assert np.allclose(robot.fk(solution)[0], p, rtol=0, atol=1e-13)
+        assert np.allclose(np.angle(np.exp(1j * (robot.to_chain(solution) - chain))), 0.0, rtol=0, atol=1e-12)

@@ -42,7 +42,10 @@ def pinocchio_free_fall(q0, duration, h=1e-4):
 
 
 @pytest.mark.parametrize("q_start", [Q_START, np.zeros(4)], ids=["issue_pose", "upright"])
-def test_free_fall_matches_pinocchio_aba_rk4_within_1e_4_rad(q_start):
+def test_free_fall_matches_pinocchio_aba_rk4_within_1e_10_rad(q_start):
+    """Seed 000 eq. 44 with τ = 0: the plant (RK4, h = 0.25 ms) against Pinocchio ABA + RK4 (h = 0.1 ms).
+    Measured worst |Δq| = 8.0e-13 rad (issue pose, 98 ms to a stop) and 1.9e-12 rad (upright, 256 ms): the
+    plant's own RK4 truncation; a second-order integrator at this step would be ~1e-6 rad off."""
     duration = 0.5
     t_ref, q_ref = pinocchio_free_fall(q_start, duration)
     inside = np.all((q_ref >= ROBOT.lower) & (q_ref <= ROBOT.upper), axis=1)
@@ -55,19 +58,22 @@ def test_free_fall_matches_pinocchio_aba_rk4_within_1e_4_rad(q_start):
         k = int(round(plant.time_s / 1e-4))
         errors.append(np.max(np.abs(plant.q - q_ref[k])))
     assert len(errors) >= 50                    # the comparison covered at least 50 ms
-    assert max(errors) <= 1e-4
+    assert max(errors) <= 1e-10
     assert np.max(np.abs(plant.q - q_start)) > 0.05       # it really fell
 
 
-def test_holding_with_gravity_torque_drifts_less_than_1e_4_rad_in_2_s():
+def test_holding_with_gravity_torque_drifts_less_than_1e_11_rad_in_2_s():
+    """τ = G(q) (seed 000 eq. 44 at rest): q̈ = 0, so the arm stays; measured drift 5.8e-14 rad (rounding)."""
     plant = make_plant()
     kt = plant.servos.torque_constant
     for _ in range(2000):
         plant.step(ROBOT.gravity(plant.q) / kt)
-    assert np.max(np.abs(plant.q - Q_START)) <= 1e-4
+    assert np.max(np.abs(plant.q - Q_START)) <= 1e-11
 
 
-def test_joint_stop_holds_a_falling_joint_within_0_01_rad_of_its_limit():
+def test_joint_stop_holds_a_falling_joint_exactly_at_its_limit():
+    """Plant stop model (module doc): q clamped into [lower, upper] after every substep, the outward velocity
+    zeroed, the joint then held: it never passes the limit (measured overshoot 0) and rests on it exactly."""
     # joint2 at -1.4 falls towards its -1.5 stop under gravity with no torque
     q0 = np.array([0.0, -1.4, 0.0, 0.0])
     plant = make_plant(q0=q0)
@@ -76,9 +82,9 @@ def test_joint_stop_holds_a_falling_joint_within_0_01_rad_of_its_limit():
         plant.step(np.zeros(4))
         q = plant.q
         worst = max(worst, np.max(ROBOT.lower - q), np.max(q - ROBOT.upper))
-    assert worst <= 0.01
-    assert plant.q[1] == pytest.approx(ROBOT.lower[1], abs=1e-9)       # resting on the stop
-    assert plant.dq[1] == pytest.approx(0.0, abs=1e-12)
+    assert worst <= 0.0
+    assert plant.q[1] == ROBOT.lower[1]                                 # resting on the stop
+    assert plant.dq[1] == 0.0
 
 
 def test_joint_stop_reduced_dynamics_let_the_free_joints_move():
@@ -148,7 +154,8 @@ def test_viscous_and_coulomb_friction_remove_joint1_angular_momentum():
     free.set_state(q0, [2.0, 0.0, 0.0, 0.0])
     for _ in range(200):
         free.step(hold)
-    assert (ROBOT.mass_matrix(free.q) @ free.dq)[0] == pytest.approx(p0, rel=1e-6)
+    # measured rel. change 1e-14 over 0.2 s
+    assert (ROBOT.mass_matrix(free.q) @ free.dq)[0] == pytest.approx(p0, rel=1e-12, abs=0)
 
 
 @pytest.mark.parametrize("torque, moves", [(0.15, False), (0.30, True)])
@@ -193,7 +200,8 @@ def test_dc_motor_plant_matches_a_stiff_solver_of_seed_001_eqs_1_2_33():
         dc.step(goal)
         errors.append(np.max(np.abs(dc.q - ref.y[:4, k])))
     assert np.max(np.abs(dc.q - Q_START)) > 0.02           # it moved
-    assert max(errors) <= 1e-4
+    # measured 4.9e-7 rad, unchanged with the reference at rtol 1e-12: the plant's q̇-held electrical step
+    assert max(errors) <= 5e-6
 
 
 def test_dc_motor_saturated_current_follows_the_speed_torque_line():
@@ -210,7 +218,7 @@ def test_dc_motor_saturated_current_follows_the_speed_torque_line():
         speeds.append(dq1)
         gaps.append(abs(current - (d.supply_voltage_v - d.back_emf_v_s_per_rad * dq1) / d.resistance_ohm))
     v = d.supply_voltage_v / d.back_emf_v_s_per_rad
-    assert max(gaps) < 1e-3 * 2.3                            # on the line within 0.1 % of the stall current
+    assert max(gaps) < 1e-7                                   # on the line: measured 2.0e-9 A
     assert speeds[0] > 0.1 and max(speeds) <= v * (1 + 1e-9)
     assert speeds[-1] > 0.9 * v
 
@@ -261,3 +269,50 @@ def test_batch_on_two_threads_equals_one_thread_bit_for_bit():
         threaded.step(goals)
     np.testing.assert_array_equal(serial.q, threaded.q)
     np.testing.assert_array_equal(serial.dq, threaded.dq)
+
+
+CHEN = load_robot("chen2003")
+
+
+def chen_into_the_joint1_stop(periods=1000, push=2.0):
+    """chen2003 (seed 002's robot, absolute link angles: a chain_map) from θ = (3.0, 3.0) rad at rest, joint 1
+    pushed towards its upper stop θ1 = π (chen2003.yaml) with `push` A (3.56 N·m), joint 2 unforced; returns
+    (plant, q (K, 2), dq (K, 2)) after every period."""
+    plant = Plant(CHEN, ServoBank(XM, (CHEN.n,)), rate_hz=1000.0, substeps=4, q0=[3.0, 3.0])
+    qs, dqs = [], []
+    for _ in range(periods):
+        plant.step(np.array([push, 0.0]))
+        qs.append(plant.q)
+        dqs.append(plant.dq)
+    return plant, np.array(qs), np.array(dqs)
+
+
+def test_chain_map_robot_stops_at_its_joint_limit_with_the_outward_velocity_zeroed():
+    """Plant stop model for a chain_map robot (plant.py: "with a chain_map, stops only clamp"): after every
+    substep θ is clamped into [lower, upper] (chen2003.yaml: θ1 in [−π, π]) and the outward velocity zeroed.
+    Pushed outward, joint 1 reaches π (after 0.44 s here), never passes it, and then reads θ1 = π, θ̇1 = 0
+    exactly at every period; pushed back inward it leaves the stop."""
+    plant, q, dq = chen_into_the_joint1_stop()
+    upper = CHEN.upper[0]
+    assert upper == pytest.approx(np.pi, rel=0, abs=1e-15)
+    contact = int(np.argmax(q[:, 0] >= upper))
+    assert 300 < contact < 600                                # it got there (measured period 437)
+    assert q[:, 0].max() <= upper                             # never beyond (measured overshoot 0)
+    assert np.all(q[contact:, 0] == upper)                    # on the stop from the first contact
+    assert np.all(dq[contact:, 0] == 0.0)                     # outward velocity zeroed, every period
+    assert dq[contact - 1, 0] > 0.5                           # it arrived moving (measured 0.64 rad/s)
+    for _ in range(300):
+        plant.step(np.array([-2.0, 0.0]))                     # pushed back inward for 0.3 s
+    assert plant.q[0] < upper - 0.03 and plant.dq[0] < 0.0
+
+
+@pytest.mark.xfail(strict=True, reason="plant.py holds no joint at a stop for chain_map robots (self._hold = "
+                   "not self._mapped): the free joint keeps the unconstrained acceleration; reported in issue 12")
+def test_chain_map_robot_free_joint_follows_the_reduced_dynamics_at_a_stop():
+    """Plant module doc: a joint resting on a stop is held and the free joints follow
+    M_ff q̈_f = (τ − C q̇ − G)_f. For chen2003 with θ1 held (θ̇1 = θ̈1 = 0) and τ2 = 0, seed 002's model gives
+    D22 θ̈2 = D12 θ̇1² sin(θ1 − θ2) = 0: joint 2 coasts at the speed it had at contact.
+    Measured: it keeps accelerating at −0.57 rad/s² (the unconstrained θ̈2)."""
+    _, q, dq = chen_into_the_joint1_stop()
+    contact = int(np.argmax(q[:, 0] >= CHEN.upper[0]))
+    assert dq[-1, 1] == pytest.approx(dq[contact + 1, 1], abs=1e-6)

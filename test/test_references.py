@@ -17,6 +17,7 @@ def test_poly4567_boundary_conditions_s0_s1_and_three_derivatives_vanish():
     # the change of s'' is 420 h² (so the difference quotient is 420 h)
     h = 1e-5
     _, _, a = poly4567(np.array([0.0, h, 1.0 - h, 1.0]))
+    # measured rel. 4.0e-5 and 3.7e-5 (the next term, −1680 h³, and rounding)
     assert abs(a[1] - a[0]) / h == pytest.approx(420 * h, rel=1e-3)
     assert abs(a[3] - a[2]) / h == pytest.approx(420 * h, rel=1e-3)
 
@@ -70,10 +71,11 @@ def test_quintic_hermite_hits_points_with_given_velocities_and_accelerations():
     assert traj.degree == 5
     for k, t in enumerate(times):
         qd, dqd, ddqd = traj.sample(10.0 + t - 1e-12)
-        assert qd == pytest.approx(pos[k], abs=1e-9)
+        # sampled 1e-12 s early: measured 6.0e-13 rad, 2.0e-12 rad/s, 1.7e-10 rad/s² (θ̇, θ̈, jerk × 1e-12 s)
+        assert qd == pytest.approx(pos[k], rel=0, abs=1e-11)
         if k:  # inside segment k-1 at its end
-            assert dqd == pytest.approx(vel[k], abs=1e-6)
-            assert ddqd == pytest.approx(acc[k], abs=1e-6)
+            assert dqd == pytest.approx(vel[k], rel=0, abs=1e-10)
+            assert ddqd == pytest.approx(acc[k], rel=0, abs=1e-8)
 
 
 def test_quintic_hermite_derivatives_are_consistent():
@@ -84,8 +86,9 @@ def test_quintic_hermite_derivatives_are_consistent():
     qp, dqp, _ = traj.sample(t + h)
     qm, dqm, _ = traj.sample(t - h)
     _, dq, ddq = traj.sample(t)
-    assert (qp - qm) / (2 * h) == pytest.approx(dq, abs=1e-6)
-    assert (dqp - dqm) / (2 * h) == pytest.approx(ddq, abs=1e-5)
+    # measured 2.3e-10 and 1.9e-9 (h² truncation + rounding eps/h)
+    assert (qp - qm) / (2 * h) == pytest.approx(dq, rel=0, abs=1e-8)
+    assert (dqp - dqm) / (2 * h) == pytest.approx(ddq, rel=0, abs=1e-7)
 
 
 def test_cubic_hermite_with_velocities_only():

@@ -132,9 +132,28 @@ def test_signal_right_after_package_import_exits_0_quietly(launch, sig):
     assert proc.stderr == "" and "not reached" not in proc.stdout
 
 
-def test_session_domain_is_random_in_1_101_localhost_and_inherited_by_children(launch, ros_domain):
+def test_session_domain_is_held_in_1_101_localhost_and_inherited_by_children(launch, ros_domain):
+    """Issue 12 item 5: the session's domain is in ROS 2's safe range [1, 101], held (a concurrent session asking
+    for one never gets it: 100 draws here, each held while the next is drawn, never return it), and children see
+    it with discovery limited to localhost."""
     import os
+
+    from helpers.domains import hold_domain, is_held_elsewhere
     assert 1 <= ros_domain <= 101 and os.environ["ROS_DOMAIN_ID"] == str(ros_domain)
+    assert is_held_elsewhere(ros_domain)
+    held = []
+    try:
+        for _ in range(100):
+            try:
+                held.append(hold_domain())
+            except RuntimeError:          # all the others held (by these draws and other sessions)
+                break
+        ids = [h.id for h in held]
+        assert ros_domain not in ids and len(set(ids)) == len(ids) and all(1 <= d <= 101 for d in ids)
+        assert len(ids) >= 50             # the others are free unless ~50 sessions run on this host at once
+    finally:
+        for h in held:
+            h.release()
     proc = launch(sys.executable, "-c", "import os; print(os.environ['ROS_DOMAIN_ID'], "
                   "os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'], 'ROS_LOCALHOST_ONLY' in os.environ)")
     assert proc.wait(10) == 0
@@ -209,7 +228,10 @@ def test_bad_pings_give_one_throttled_warning_per_reason(launch, probe):
     ping.publish(runtime.joint_state(["a", "b"], 99, position=[0.0, 0.0]))     # good: marks the end
     assert probe.wait_until(lambda: len(pongs) >= 1, timeout=10)
     assert probe.wait_until(lambda: "unknown joint name" in proc.stderr, timeout=5)
-    time.sleep(1.2)   # one more flush period: no further line for the same burst
+    # a marker noted after the whole burst: the flush that logs it logs whatever the burst had left
+    import math
+    ping.publish(runtime.joint_state(["a", "b"], 100, position=[math.nan, 0.0]))
+    assert probe.wait_until(lambda: "NaN" in proc.stderr, timeout=5), proc.stderr
     assert proc.stop() == 0
     lines = [ln for ln in proc.stderr.splitlines() if "unknown joint name" in ln]
     # one line per flush: the burst is one line unless a 1 s flush boundary fell inside it
@@ -434,11 +456,32 @@ def test_message_type_resolves_both_spellings_and_refuses_unknown():
 
 
 def test_a_node_in_another_domain_is_not_seen_by_the_probe(launch, probe, ros_domain):
-    other_domain = str(ros_domain % 101 + 1)          # also in [1, 101], never ours
-    outsider = launch(sys.executable, SAMPLE, env={"ROS_DOMAIN_ID": other_domain})
-    insider = start_sample(launch)
-    assert outsider.wait_for_output("sample_node: ready", timeout=20)
-    assert insider.wait_for_output("sample_node: ready", timeout=20)
-    assert probe.wait_until(lambda: probe.node.count_subscribers("ping") >= 1, timeout=20)
-    time.sleep(1.5)     # give the outsider every chance to be discovered, were it visible
-    assert probe.node.count_subscribers("ping") == 1
+    """The outsider (another held domain) is discovered by a probe in its own domain: by then, and 0.5 s longer,
+    this session's probe still sees only its own node's `ping` reader."""
+    import os
+
+    from conftest import Probe
+    from helpers.domains import hold_domain
+    other = hold_domain()                              # also in [1, 101], never ours, nobody else's
+    try:
+        outsider = launch(sys.executable, SAMPLE, env={"ROS_DOMAIN_ID": str(other.id)})
+        insider = start_sample(launch)
+        assert outsider.wait_for_output("sample_node: ready", timeout=20)
+        assert insider.wait_for_output("sample_node: ready", timeout=20)
+        assert probe.wait_until(lambda: probe.node.count_subscribers("ping") >= 1, timeout=20)
+        saved = os.environ["ROS_DOMAIN_ID"]
+        os.environ["ROS_DOMAIN_ID"] = str(other.id)    # read by the second probe's rclpy.init only
+        try:
+            there = Probe("outsider_probe")
+        finally:
+            os.environ["ROS_DOMAIN_ID"] = saved
+        try:
+            assert there.wait_until(lambda: there.node.count_subscribers("ping") >= 1, timeout=20)   # discoverable
+            deadline = time.monotonic() + 0.5
+            while time.monotonic() < deadline:
+                assert probe.node.count_subscribers("ping") == 1
+                time.sleep(0.05)
+        finally:
+            there.close()
+    finally:
+        other.release()

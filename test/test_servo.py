@@ -22,7 +22,7 @@ def bank(**kw):
 # ------------------------------------------------------------------------------------------- raw units
 def test_raw_units_match_the_e_manual():
     u = XM.units
-    assert u.raw_to_current(1193) == pytest.approx(3.20917, abs=1e-5)
+    assert u.raw_to_current(1193) == pytest.approx(3.20917, rel=0, abs=1e-14)   # 1193 × 2.69 mA; measured 4.4e-16
     assert u.current_to_raw(1.0) == 372                          # 1 A / 2.69 mA = 371.7
     assert u.raw_to_position(2048 + 4096) == pytest.approx(2 * math.pi, abs=1e-12)
     assert u.position_to_raw(0.0) == 2048
@@ -82,7 +82,9 @@ def test_report_at_servo_resolution_when_quantize():
     assert q == pytest.approx([step, round(0.1 / step) * step, round(-1.0 / step) * step, 0.0], abs=1e-12)
     vstep = 0.229 * 2 * math.pi / 60
     assert dq == pytest.approx([0.0, 2 * vstep, round(-1.0 / vstep) * vstep, 0.0], abs=1e-12)
-    assert current[0] == pytest.approx(37 * LSB) and effort[0] == pytest.approx(1.78 * 37 * LSB)
+    # measured error 0 and 2.8e-17
+    assert current[0] == pytest.approx(37 * LSB, rel=1e-14, abs=0)
+    assert effort[0] == pytest.approx(1.78 * 37 * LSB, rel=1e-14, abs=0)
     q, dq, current, _ = bank().report([0.001, 0.1, -1.0, 0.0], [0.01, 0.05, -1.0, 0.0])
     assert q[0] == 0.001 and dq[0] == 0.01
 
@@ -216,9 +218,10 @@ def test_dc_motor_current_step_time_constant_is_L_over_R_plus_beta():
     k63 = np.argmax(i >= i_ss * (1 - math.exp(-1)))
     # linear interpolation of the 63.2 % crossing
     t63 = t[k63 - 1] + (i_ss * (1 - math.exp(-1)) - i[k63 - 1]) / (i[k63] - i[k63 - 1]) * dt
-    assert t63 == pytest.approx(tau_circuit, rel=0.05)
+    # the step is the exact exponential and dt = τ/50 puts the crossing on sample 50: measured rel. error 1.5e-15
+    assert t63 == pytest.approx(tau_circuit, rel=1e-12, abs=0)
     fit = -np.polyfit(t[1:200], np.log(i_ss - i[1:200]), 1)[0]
-    assert 1.0 / fit == pytest.approx(tau_circuit, rel=0.05)
+    assert 1.0 / fit == pytest.approx(tau_circuit, rel=1e-12, abs=0)         # measured rel. error 7.4e-16
 
 
 def test_dc_motor_steady_state_includes_back_emf():
@@ -233,21 +236,57 @@ def test_dc_motor_steady_state_includes_back_emf():
     assert tau == pytest.approx(1.78 * expect, rel=1e-3)           # mean over 1 ms ≈ end value
 
 
-def test_dc_motor_saturated_supply_gives_the_stall_current():
-    """12 V across R_a = 5.217 Ω: the e-Manual's stall current 2.3 A is the most the servo can drive."""
-    s = bank(motor_model="dc_motor", shape=(1,))
-    s.write_goal_current([3.0])
+def with_supply(volts):
+    """The XM430 servo config run from another supply voltage (|u| <= volts)."""
+    import dataclasses
+    return dataclasses.replace(XM, dc_motor=dataclasses.replace(XM.dc_motor, supply_voltage_v=volts))
+
+
+# e-Manual (PARAMETERS.md, "DYNAMIXEL XM430-W350-T"): stall torque / current and no-load speed at 11.1 V and 14.8 V.
+# The YAML's R_a and K_b were fitted to the 12 V figures only (R_a = 12/2.3, K_b from 46 rpm), so these two
+# operating points are independent checks of the model. Tolerances: measured deviation of the linear motor
+# model from the datasheet, plus ~0.5 point.
+DATASHEET_POINTS = [
+    # volts, stall A (rel tol; measured), stall N·m (rel tol; measured), no-load rpm (rel tol; measured)
+    (11.1, 2.1, 0.02, 3.8, 0.01, 43.0, 0.035),      # measured +1.3 %, −0.34 %, −2.7 %
+    (14.8, 2.7, 0.06, 4.8, 0.06, 57.0, 0.01),       # measured +5.1 %, +5.2 %, −0.6 %
+]
+
+
+@pytest.mark.parametrize("volts, stall_a, tol_a, stall_nm, tol_nm, rpm, tol_rpm", DATASHEET_POINTS,
+                         ids=["11.1V", "14.8V"])
+def test_dc_motor_stall_current_and_torque_match_the_e_manual_at_other_supplies(volts, stall_a, tol_a,
+                                                                                stall_nm, tol_nm, rpm, tol_rpm):
+    """Seed 001 eqs. (1), (33) with |u| <= supply, q̇ = 0, goal above the Current Limit: the servo's present
+    current and output torque against the e-Manual's stall current and stall torque at that supply."""
+    s = bank(motor_model="dc_motor", params=with_supply(volts), shape=(1,))
+    s.write_goal_current([3.0])                  # clamped to the 3.209 A Current Limit: above the stall current
     for _ in range(10):
-        s.motor_torque(1e-3, np.zeros(1))
-    assert s.present_current_a[0] == pytest.approx(2.3, rel=1e-3)
-    assert 1.78 * s.present_current_a[0] == pytest.approx(4.1, rel=0.01)   # stall torque 4.1 N·m @ 12 V
+        torque = s.motor_torque(1e-3, np.zeros(1))
+    assert s.present_current_a[0] == pytest.approx(stall_a, rel=tol_a)
+    assert torque[0] == pytest.approx(stall_nm, rel=tol_nm)
 
 
-def test_dc_motor_no_load_speed_is_46_rpm_at_12_v():
-    """With the friction current 0.125 A of the torque fit, back-EMF balances 12 V at 46 rpm."""
-    r, kb = XM.dc_motor.resistance_ohm, XM.dc_motor.back_emf_v_s_per_rad
-    omega = (12.0 - r * 0.221 / 1.769) / kb
-    assert omega * 60 / (2 * math.pi) == pytest.approx(46.0, rel=0.01)
+@pytest.mark.parametrize("volts, stall_a, tol_a, stall_nm, tol_nm, rpm, tol_rpm", DATASHEET_POINTS,
+                         ids=["11.1V", "14.8V"])
+def test_dc_motor_no_load_speed_matches_the_e_manual_at_other_supplies(volts, stall_a, tol_a, stall_nm, tol_nm,
+                                                                       rpm, tol_rpm):
+    """The plant (seed 001 eqs. (1)-(2), (33), friction on) turning the OM-X joint 1 (vertical axis: no gravity
+    moment, the arm is its only load) at the Current Limit: it settles at the speed where back-EMF and the
+    friction current balance the supply, against the e-Manual's no-load speed at that voltage."""
+    from omx_control.model import load_robot
+    from omx_sim_driver.plant import Plant
+    robot = load_robot("omx_x")
+    q0 = np.array([-3.0, 0.3, 0.2, 0.1])
+    plant = Plant(robot, ServoBank(with_supply(volts), (4,), motor_model="dc_motor"), rate_hz=1000.0,
+                  substeps=4, q0=q0, friction=True)
+    goal = np.array([3.0, *(robot.gravity(q0)[1:] / 1.78)])   # joint 1 at the limit, the others hold
+    speeds = []
+    for _ in range(400):
+        plant.step(goal)
+        speeds.append(plant.dq[0])
+    assert abs(speeds[-1] - speeds[-50]) < 1e-6              # steady (measured change 4e-10 rad/s)
+    assert speeds[-1] * 60 / (2 * math.pi) == pytest.approx(rpm, rel=tol_rpm)
 
 
 def euler_reference(i0, goal, dq, dt, r, ind, kb, beta, v, steps):
@@ -275,17 +314,47 @@ def test_dc_motor_piecewise_exact_step_matches_fine_euler(i0, goal, dq):
 
 
 # ------------------------------------------------------------------------------------------- config
+# Seed 001 §5 as collected in PARAMETERS.md ("Pelican"): Ka = Ke = (0.573, 0.382) N·m/A, N = 15, Ra = (2.3, 1.2) Ω,
+# ra = β = 698 Ω, torque limits 15 and 4 N·m; L = (9.6, 4.6) mH is PARAMETERS.md's stated assumption.
+PELICAN_KA = np.array([0.573, 0.382])
+PELICAN_RA = np.array([2.3, 1.2])
+PELICAN_L = np.array([9.6e-3, 4.6e-3])
+
+
 def test_pelican_motors_joint_constants_are_N_times_motor_constants():
+    """Seed 001: K_m = N Ka at the joint (config against the seed's numbers)."""
     p = load_servo_params("pelican_motors")
-    assert p.torque_constant_nm_per_a == pytest.approx([15 * 0.573, 15 * 0.382])
-    assert p.dc_motor.back_emf_v_s_per_rad == pytest.approx(p.torque_constant_nm_per_a)   # K_b = K_m
-    assert (p.dc_motor.inductance_h / p.dc_motor.resistance_ohm) == pytest.approx([4.17e-3, 3.83e-3], rel=0.01)
+    # measured rel. error 2.1e-16 (the YAML's 8.595, 5.73 are the products)
+    assert p.torque_constant_nm_per_a == pytest.approx(15 * PELICAN_KA, rel=1e-14, abs=0)
+
+
+def test_pelican_motor_current_follows_seed_001_eqs_1_33_with_the_seeds_constants():
+    """Seed 001 eqs. (1), (33): the servo model's steady current I_ss = (β I* − K_b q̇)/(R_a + β) with
+    K_b = N Ke = 15 Ka (Ke = Ka) and R_a, β of the seed, and its step response I(t) = I_ss (1 − e^{−t/τ}),
+    τ = L/(R_a + β); expected values from the seed's numbers, not from the YAML."""
+    p = load_servo_params("pelican_motors")
     s = ServoBank(p, (2,), motor_model="dc_motor")
     s.write_goal_current([0.5, 0.5])
-    s.motor_torque(1e-3, np.zeros(2))
-    assert s.present_current_a == pytest.approx(0.5 * 698 / np.array([700.3, 699.2]), rel=1e-9)
-    s.write_goal_current([5.0, 5.0])                               # clamped to 15 and 4 N·m worth
-    assert s.goal_current_a * p.torque_constant_nm_per_a == pytest.approx([15.0, 4.0], rel=1e-4)
+    dq = np.array([0.2, -0.3])
+    s.motor_torque(1e-3, dq)                                       # 1 ms = 70 time constants: steady
+    steady = (698.0 * 0.5 - 15 * PELICAN_KA * dq) / (PELICAN_RA + 698.0)
+    # measured error 0 (same rounding)
+    assert s.present_current_a == pytest.approx(steady, rel=1e-13, abs=0)
+    fresh = ServoBank(p, (2,), motor_model="dc_motor")
+    fresh.write_goal_current([0.5, 0.5])
+    tau = PELICAN_L / (PELICAN_RA + 698.0)                         # 13.7 and 6.58 µs
+    fresh.motor_torque(tau[0], np.zeros(2))                        # one time constant of joint 1
+    expected = 698.0 * 0.5 / (PELICAN_RA + 698.0) * (1.0 - np.exp(-tau[0] / tau))
+    # measured rel. error 1.8e-16 (the model's step is the exact exponential)
+    assert fresh.present_current_a == pytest.approx(expected, rel=1e-13, abs=0)
+
+
+def test_pelican_current_limits_give_the_seeds_15_and_4_nm_torque_limits():
+    """Seed 001 (Campa et al. 2004): torque limits 15 and 4 N·m; a goal above the Current Limit gives them."""
+    s = ServoBank(load_servo_params("pelican_motors"), (2,))
+    s.write_goal_current([5.0, -5.0])
+    # measured rel. error 6.7e-7 and 2.8e-5 (the YAML's currents are rounded to 0.1 mA)
+    assert s.motor_torque(1e-3, np.zeros(2)) == pytest.approx([15.0, -4.0], rel=1e-4)
 
 
 def test_bad_servo_configuration_raises_config_error_naming_the_problem():

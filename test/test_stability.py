@@ -4,7 +4,6 @@ Seed 000 Table III gains were tuned in continuous time. Sampled with a zero-orde
 the loop is unstable where the check says so: verified here by simulating the OM-X model (RK4
 substeps, torque held over each period, pdgc, |u| <= 4 N·m) from a 1e-4 rad perturbation of a pose.
 """
-import time
 
 import numpy as np
 import pytest
@@ -174,15 +173,16 @@ def test_whole_period_delay_radius_agrees_with_the_simulated_loop(periods, rho, 
 
 def test_delay_model_is_continuous_across_whole_periods_and_rejects_negative_delays():
     """delay = D − 1e-9, D, D + 1e-9 (D = 1, 2, 3: the fraction and whole-period forms of the loop)
-    give the same ρ within 1e-6 on 12 poses, for the T = 2 ms-era defaults at 1 kHz; a negative or
+    give the same ρ within 1e-8 on 12 poses, for the T = 2 ms-era defaults at 1 kHz; a negative or
     non-finite delay raises ValueError."""
     kp, kd = map(np.array, DEFAULTS_2MS)
     poses = GRID[::61]
     for periods in (1, 2, 3):
         radii = [stability.loop_spectral_radius(ROBOT, poses, kp, kd, 1e-3, delay=periods + step)
                  for step in (-1e-9, 0.0, 1e-9)]
-        np.testing.assert_allclose(radii[0], radii[1], rtol=0, atol=1e-6)
-        np.testing.assert_allclose(radii[2], radii[1], rtol=0, atol=1e-6)
+        # measured |Δρ| <= 1.4e-10 (the 1e-9 step itself moves ρ by ~1e-10)
+        np.testing.assert_allclose(radii[0], radii[1], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(radii[2], radii[1], rtol=0, atol=1e-8)
     for bad in (-0.1, float("nan"), float("inf")):
         with pytest.raises(ValueError):
             stability.loop_spectral_radius(ROBOT, Q_START, kp, kd, 1e-3, delay=bad)
@@ -247,12 +247,7 @@ def test_workspace_inertia_bounds_find_the_extremes_between_grid_points_quickly(
     assert np.all(M_MAX >= 0.995 * dense.max(axis=0))
     grid_only = stability.workspace_inertia_bounds(ROBOT, refine=0)[0]
     assert grid_only[0] == pytest.approx(3.92e-4, rel=5e-3)
-    durations = []
-    for _ in range(3):
-        start = time.perf_counter()
-        stability.workspace_inertia_bounds(ROBOT)
-        durations.append(time.perf_counter() - start)
-    assert min(durations) < 0.1
+    # (its cost, ~10 ms, is a start-up figure of the controller: a timing, not asserted here)
 
 
 def test_jury_fraction_leaves_room_for_the_joint_coupling():
@@ -334,7 +329,8 @@ def test_fallback_gains_are_stable_at_every_grid_pose(name, rate, delays):
         damping_period = period * (1.0 + delay)
         stiffness_period = period * (1.0 + 4.0 * delay)
         stiffness_bound = 2.0 * stability.JURY_FRACTION * kd_f / stiffness_period
-        np.testing.assert_allclose(kp_f, np.minimum(scale ** 2 * kp, stiffness_bound), rtol=1e-12)
+        # measured rel. error <= 2.6e-16 (7.1e-15 N·m/rad at most)
+        np.testing.assert_allclose(kp_f, np.minimum(scale ** 2 * kp, stiffness_bound), rtol=1e-14)
         assert np.all(kd_f * damping_period / M_MIN <= 2.0 * stability.JURY_FRACTION * (1 + 1e-12))
         assert np.all(kp_f * stiffness_period <= 2.0 * stability.JURY_FRACTION * kd_f * (1 + 1e-12))
         inside = ((kd * damping_period / M_MIN <= 2.0 * stability.JURY_FRACTION)
@@ -356,13 +352,15 @@ def test_fallback_gains_scale_only_the_joints_outside_the_bounds_and_reject_bad_
     np.testing.assert_array_equal(kp_f[1:], kp[1:])
     np.testing.assert_array_equal(kd_f[1:], kd[1:])
     assert kd[0] / 4000.0 / M_MIN[0] == pytest.approx(1.21, abs=0.01)
-    assert kd_f[0] / 4000.0 / M_MIN[0] == pytest.approx(2.0 * stability.JURY_FRACTION, rel=1e-12)
-    assert kd_f[0] / np.sqrt(kp_f[0]) == pytest.approx(kd[0] / np.sqrt(kp[0]), rel=1e-12)
+    # measured rel. errors 4e-17 and 0 (rounding)
+    assert kd_f[0] / 4000.0 / M_MIN[0] == pytest.approx(2.0 * stability.JURY_FRACTION, rel=1e-14, abs=0)
+    assert kd_f[0] / np.sqrt(kp_f[0]) == pytest.approx(kd[0] / np.sqrt(kp[0]), rel=1e-14, abs=0)
     kp, kd = controller_defaults()
     kp_f, kd_f = stability.fallback_gains(kp, kd, 250.0, M_MIN, delay=4)
     scale = kd_f[2] / kd[2]
-    assert kd_f[2] * 5 / 250.0 / M_MIN[2] == pytest.approx(2.0 * stability.JURY_FRACTION, rel=1e-12)
-    assert kp_f[2] == pytest.approx(2.0 * stability.JURY_FRACTION * kd_f[2] / (17 / 250.0), rel=1e-12)
+    # measured rel. errors 1.6e-16 and 0
+    assert kd_f[2] * 5 / 250.0 / M_MIN[2] == pytest.approx(2.0 * stability.JURY_FRACTION, rel=1e-14, abs=0)
+    assert kp_f[2] == pytest.approx(2.0 * stability.JURY_FRACTION * kd_f[2] / (17 / 250.0), rel=1e-14, abs=0)
     assert kp_f[2] < 0.2 * scale ** 2 * kp[2]
     for bad in (dict(rate_hz=0.0), dict(kd=np.zeros(4)), dict(inertia_min=-M_MIN), dict(delay=-1)):
         args = dict(kp=kp, kd=kd, rate_hz=500.0, inertia_min=M_MIN) | bad
