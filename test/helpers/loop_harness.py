@@ -247,6 +247,26 @@ class RealtimeLoop:
         _, _, positions, _ = self.window(t_check, t_check + int(hold_s * 1e9))
         return len(positions) > 0 and float(np.abs(positions - q).max()) < tolerance
 
+    def settling_time(self, q, tolerance=1e-3, timeout_s=40.0, hold_s=0.2):
+        """Send the goal q now; the time (s of sample time after it) from which every state stays within
+        `tolerance` rad of q on every joint for at least `hold_s`, or None if that did not happen in `timeout_s`."""
+        t_goal = self.goal(q)
+        result = {}
+
+        def settled():
+            _, stamp, positions, _ = self.window(t_goal)
+            if len(stamp) == 0:
+                return False
+            outside = np.flatnonzero(np.abs(positions - q).max(axis=1) >= tolerance)
+            entered = stamp[outside[-1] + 1] if len(outside) and outside[-1] + 1 < len(stamp) else \
+                (stamp[0] if not len(outside) else None)
+            if entered is None or stamp[-1] - entered < hold_s * 1e9:
+                return False
+            result["t"] = (entered - t_goal) * 1e-9
+            return True
+        self.probe.wait_until(settled, timeout_s, interval=0.05)
+        return result.get("t")
+
     def error_after(self, q, t_goal_ns, seconds):
         """Largest |q_i − goal_i| (rad) over the states stamped in [t_goal + seconds, +0.2 s]."""
         _, _, positions, _ = self.window(t_goal_ns + int(seconds * 1e9), t_goal_ns + int((seconds + 0.2) * 1e9))
