@@ -1,11 +1,14 @@
 """`omx_study NAME`: reproduce a seed paper's experiment with one command (DESIGN §8).
 
 Each study prints a table, writes its plots and data under --output-dir, and exits 1 when its own check fails
-(2 on bad arguments, 130 on Ctrl-C).
+(2 on bad arguments, 130 on Ctrl-C). Studies in JSON_STUDIES also take --json: the results (the numbers of the
+table, keyed by row and column) and the checks as one JSON object on stdout instead of the text report.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import sys
 from pathlib import Path
 
@@ -16,9 +19,28 @@ def _dynamics(args):
     return dynamics.run(args.output_dir, duration_s=args.duration, rate_hz=args.rate, plot=not args.no_plot)
 
 
+def _pelican(args):
+    from ..studies import pelican
+
+    return pelican.run_pelican(args.output_dir, duration_s=args.duration, rate_hz=args.rate, plot=not args.no_plot)
+
+
+def _robustness(args):
+    from ..studies import pelican
+
+    return pelican.run_robustness(args.output_dir, duration_s=args.duration, rate_hz=args.rate,
+                                  plot=not args.no_plot)
+
+
 STUDIES = {
     "dynamics": (_dynamics, "seed 000 Fig. 3: Euler–Lagrange model vs Pinocchio RNEA along a 4-5-6-7 move"),
+    "pelican": (_pelican, "seed 001 §5: eq. 23 bounds, k_g, gains (37)/(38) through the DC motors (Figs. 1-2)"),
+    "robustness": (_robustness, "seed 001 Prop. 2: final errors with 10 % errors in g(q_d), K_m, R vs eq. 28"),
 }
+
+# study -> (default duration s, default rate Hz) of its --duration / --rate
+TIMING = {"dynamics": (2.0, 1000.0), "pelican": (5.0, 1000.0), "robustness": (20.0, 1000.0)}
+JSON_STUDIES = frozenset({"pelican", "robustness"})
 
 
 def _positive(text):
@@ -35,10 +57,25 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.add_argument("--output-dir", type=Path, default=Path("out") / name, help="where plots and data go")
         p.add_argument("--no-plot", action="store_true", help="skip the PNG plots")
-        if name == "dynamics":
-            p.add_argument("--duration", type=_positive, default=2.0, help="move duration, s (default 2)")
-            p.add_argument("--rate", type=_positive, default=1000.0, help="sample rate, Hz (default 1000)")
+        if name in TIMING:
+            duration, rate = TIMING[name]
+            p.add_argument("--duration", type=_positive, default=duration,
+                           help=f"{'move' if name == 'dynamics' else 'simulated'} duration, s (default {duration:g})")
+            p.add_argument("--rate", type=_positive, default=rate,
+                           help=f"{'sample' if name == 'dynamics' else 'control'} rate, Hz (default {rate:g})")
+        if name in JSON_STUDIES:
+            p.add_argument("--json", action="store_true",
+                           help="print the results and checks as JSON on stdout instead of the table")
     return parser
+
+
+def to_json(name, result) -> str:
+    """The study's results (its table's numbers, `result.data`) and checks as a JSON document."""
+    return json.dumps({"study": name, "title": result.title, "passed": result.passed,
+                       "results": getattr(result, "data", {}),
+                       "checks": [dataclasses.asdict(c) for c in result.checks],
+                       "files": [str(f) for f in result.files]}, indent=2, ensure_ascii=False,
+                      default=lambda o: o.item() if hasattr(o, "item") else str(o))   # numpy scalars
 
 
 def main(argv=None) -> int:
@@ -52,7 +89,7 @@ def main(argv=None) -> int:
     except (OSError, ValueError) as exc:
         print(f"omx_study: error: {exc}", file=sys.stderr)
         return 2
-    print(result.report())
+    print(to_json(args.study, result) if getattr(args, "json", False) else result.report())
     return 0 if result.passed else 1
 
 
