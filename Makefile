@@ -4,7 +4,7 @@ PYTHON ?= python3
 PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.omx_installed
 
-.PHONY: demo test bench venv clean
+.PHONY: demo test bench studies venv clean
 
 venv: $(STAMP)
 
@@ -16,7 +16,11 @@ $(STAMP): setup.py setup.cfg package.xml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/omx_study dynamics
+	rm -rf demo_out
+	$(VENV)/bin/omx_demo --out demo_out
+
+studies: $(STAMP)
+	for s in dynamics pelican robustness; do $(VENV)/bin/omx_study $$s --output-dir out/$$s || exit 1; done
 
 test: $(STAMP)
 	$(PY) -m pytest -q -ra

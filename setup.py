@@ -23,7 +23,7 @@ def tree(folder):
 
 ROS = ["ros-jazzy-rclpy[fastrtps]==7.1.6", "ros-jazzy-common-interfaces"]
 CORE = ["numpy>=1.26", "scipy>=1.11", "numba>=0.60", "pyyaml>=6", "matplotlib>=3.8",
-        "pin>=3", "rosbags>=0.10", "mcap>=1.1"]
+        "pin>=3", "rosbags>=0.10", "mcap>=1.1", "pymoo>=0.6.1"]
 
 setup(
     name=PACKAGE,
@@ -49,6 +49,10 @@ setup(
             "omx_driver = omx_sim_driver.node:main",
             "omx_controller = omx_control.nodes.controller:main",
             "omx_goal = omx_control.nodes.goal:main",
+            "omx_tuner = omx_control.tuner.cli:main",
+            "omx_recorder = omx_control.bags.recorder:main",
+            "omx_analyze = omx_control.bags.analyze:main",
+            "omx_demo = omx_control.demo:main",
         ],
     },
 )

@@ -1,4 +1,5 @@
-"""ROS domain ids held for the lifetime of a process, so concurrent test sessions on one host never share one.
+"""ROS domain ids held for the lifetime of a process, so concurrent test sessions (and `omx_demo` runs) on one host
+never share one.
 
 ROS 2 documents domain ids 0–101 as safe on Linux (above 101 the DDS ports of a participant reach the
 ephemeral port range, where the kernel hands the same ports to other sockets and discovery flakes), and 0 is

@@ -68,13 +68,19 @@ class JointOrder:
 
     Args:
         expected: joint names in the node's order (e.g. the ``joints`` parameter), unique, non-empty.
+        ignore_extra: names that are not expected are skipped instead of refused as "unknown joint name", as
+            ROS consumers take the joints they need by name (issue 13: ros2_control's joint_state_broadcaster
+            publishes the OM-X's gripper joints beside the arm's). Every expected joint must still be there once;
+            duplicates, NaN/inf and length mismatches stay errors; the extras' values are not checked.
+            ``extra`` holds the names skipped by the last call (``()`` when none).
     Raises:
         ConfigError: if ``expected`` is empty or has duplicates.
     """
 
-    __slots__ = ("names", "n", "_list", "_tuple", "_index", "_last_names", "_last_perm")
+    __slots__ = ("names", "n", "ignore_extra", "extra", "_list", "_tuple", "_index", "_last_names", "_last_perm",
+                 "_last_extra")
 
-    def __init__(self, expected: Sequence[str]) -> None:
+    def __init__(self, expected: Sequence[str], *, ignore_extra: bool = False) -> None:
         names = tuple(str(s) for s in expected)
         if not names:
             raise ConfigError("joint list is empty: expected at least one joint name")
@@ -85,8 +91,11 @@ class JointOrder:
         self._list = list(names)
         self._tuple = names
         self._index = {name: i for i, name in enumerate(names)}
+        self.ignore_extra = bool(ignore_extra)
+        self.extra: tuple[str, ...] = ()
         self._last_names: Optional[list] = None
         self._last_perm: Optional[np.ndarray] = None
+        self._last_extra: tuple[str, ...] = ()
 
     # ------------------------------------------------------------------ public
     def order(self, names: Sequence[str], values: ArrayLike, *, field: str = "effort",
@@ -111,6 +120,8 @@ class JointOrder:
         perm = self._permutation(names, field)
         raw = np.array(values, dtype=float)
         out = raw if perm is None else raw[perm]
+        if self.extra:   # the extras' values are not ours to judge: check the selected ones
+            values = out
         if isinstance(limit, float):
             # a scalar bound is checked on the message's own floats (~0.3 µs for 4, a numpy check ~1.5 µs);
             # one comparison covers both checks: NaN fails <=, and inf exceeds any finite bound
@@ -150,27 +161,32 @@ class JointOrder:
                               f"joint {self.names[i]} = {out[i]:g}, |limit| {float(bound[i]):g}")
 
     def _permutation(self, names: Sequence[str], field: str) -> Optional[np.ndarray]:
-        """None when ``names`` is already in order, else an index array: out = values[perm]."""
+        """None when ``names`` is already in order, else an index array: out = values[perm]. Sets ``extra``."""
         if names == self._list or names == self._tuple:
+            self.extra = ()
             return None
         if self._last_names is not None and names == self._last_names:
+            self.extra = self._last_extra
             return self._last_perm
+        self.extra = ()
         n_names = len(names)
         if len(set(names)) != n_names:
             seen: set = set()
             dup = next(s for s in names if s in seen or seen.add(s))
             raise JointInputError(DUPLICATE, field, f"joint {dup}")
         index = self._index
-        for s in names:
-            if s not in index:
-                raise JointInputError(UNKNOWN, field, f"{s!r} not in {list(self.names)}")
-        if n_names != self.n:
-            missing = [s for s in self.names if s not in set(names)]
+        extra = tuple(s for s in names if s not in index)
+        if extra and not self.ignore_extra:
+            raise JointInputError(UNKNOWN, field, f"{extra[0]!r} not in {list(self.names)}")
+        if n_names - len(extra) != self.n:
+            present = set(names)
+            missing = [s for s in self.names if s not in present]
             raise JointInputError(MISSING, field, f"joint {missing[0]}")
         position = {s: i for i, s in enumerate(names)}
         perm = np.array([position[s] for s in self.names], dtype=np.intp)
         self._last_names = list(names)
         self._last_perm = perm
+        self._last_extra = self.extra = extra
         return perm
 
 

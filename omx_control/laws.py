@@ -20,6 +20,7 @@ fits inside a 1–4 kHz joint_states callback.
 """
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 
@@ -109,3 +110,79 @@ def control_torque(law, robot, q, dq, qd, dqd, ddqd, kp, kd, torque_limit):
     """Saturated torque (..., n) N·m of `law` (a name of LAWS or a law function)."""
     function = get_law(law) if isinstance(law, str) else law
     return saturate(function(robot, q, dq, qd, dqd, ddqd, kp, kd), torque_limit)
+
+
+# ----------------------------------------------------------------------------------- compiled set-point laws
+# The GA tuner's rollout kernel (omx_control.tuner.rollout) runs the whole closed loop in numba and calls the
+# law below on every control sample. It is the same arithmetic as `pdgc`, `pd_desired_gravity` and `pd` +
+# `saturate` above, operation for operation (IEEE, no fastmath), so for a set point (θ̇d = θ̈d = 0) it gives the
+# numpy laws' torques bit for bit (finite inputs); test/test_tuner.py checks that against the functions the node
+# calls. The gravity term is an argument: the rollout evaluates G(θ) once per sample and shares it with the
+# plant's first Heun stage (the arm's and the controller's model agree unless a payload is simulated).
+
+SET_POINT_LAWS = {"pdgc": 0, "pd_desired_gravity": 1, "pd": 2}
+"""Laws the compiled set-point path implements -> law code of `set_point_torque_lanes`."""
+
+
+@nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def set_point_torque_lanes(law_code, gravity, q, dq, qd, kp, kd, torque_limit, out, count):
+    """Saturated torque of a set-point law for a chunk of L arms in lane layout (arrays (n, L)).
+
+    law_code 0 pdgc (seed 000 eq. 54): u = G(θ) + Kp e − Kd θ̇, `gravity` = G(θ) (n, L);
+    1 pd_desired_gravity (seed 001): u = G(θd) + Kp e − Kd θ̇, `gravity` = G(θd) (n, L);
+    2 pd (seed 002 eq. 2) with θ̇d = 0: u = Kp e + Kd (0 − θ̇), `gravity` unused.
+    q, dq (n, L) rad, rad/s; qd (n,) rad; kp, kd (n, L) per lane; torque_limit (n,) N·m; out (n, L) N·m;
+    only the first `count` lanes are computed.
+    """
+    n = q.shape[0]
+    for i in range(n):
+        lim = torque_limit[i]
+        for l in range(count):
+            if law_code == 2:
+                u = kp[i, l] * (qd[i] - q[i, l]) + kd[i, l] * (0.0 - dq[i, l])
+            else:
+                u = gravity[i, l] + kp[i, l] * (qd[i] - q[i, l]) - kd[i, l] * dq[i, l]
+            out[i, l] = min(max(u, -lim), lim)      # `saturate`: np.minimum(np.maximum(u, −lim), lim)
+
+
+class SetPointLaw:
+    """One control sample of a set-point law through `set_point_torque_lanes`, the compiled law the tuner's rollouts
+    run: the controller node answers joint_states with it, so the node and the tuner share one implementation
+    (issue 8). `law` a SET_POINT_LAWS name; `torque_limit` N·m, scalar or (n,). Call with q, dq, qd (n,) rad,
+    rad/s, kp, kd (n,): the saturated torque (n,) N·m (a new array); `robot` gives G(θ) (pdgc) or G(θd)
+    (pd_desired_gravity). `pd` is left to the numpy law when θ̇d ≠ 0 (a trajectory): `handles(dqd)`."""
+
+    def __init__(self, law, robot, torque_limit):
+        self.code = SET_POINT_LAWS[law]
+        self.robot = robot
+        self.torque_limit = np.ascontiguousarray(np.broadcast_to(np.asarray(torque_limit, float), (robot.n,)))
+        self._lanes = np.empty((6, robot.n, 1))                 # gravity, q, dq, kp, kd, out as (n, 1) lanes
+
+    def handles(self, dqd) -> bool:
+        return self.code != SET_POINT_LAWS["pd"] or not np.any(dqd)
+
+    def __call__(self, q, dq, qd, kp, kd):
+        lanes = self._lanes
+        if self.code != SET_POINT_LAWS["pd"]:
+            lanes[0, :, 0] = self.robot.gravity(q if self.code == SET_POINT_LAWS["pdgc"] else qd)
+        lanes[1, :, 0], lanes[2, :, 0], lanes[3, :, 0], lanes[4, :, 0] = q, dq, kp, kd
+        set_point_torque_lanes(self.code, lanes[0], lanes[1], lanes[2], np.ascontiguousarray(qd, dtype=float),
+                               lanes[3], lanes[4], self.torque_limit, lanes[5], 1)
+        return lanes[5, :, 0].copy()
+
+
+# ------------------------------------------------------------------------------------------- voltage-level law
+def pd_desired_gravity_voltage(robot, q, dq, qd, dqd, ddqd, kp, kd, torque_constant, resistance_ohm):
+    """Seed 001 eq. (11) at the armature, without its −r_a I term: v = K̄p q̃ − K̄d q̇ + R K_m⁻¹ g(q_d), volts.
+
+    kp = K̄p (V/rad), kd = K̄d (V·s/rad), torque_constant = K_m = N K_a (N·m/A at the joint), resistance_ohm =
+    R = R_a + r_a (Ω); (n,) or (..., n). q̃ = θd − θ as everywhere here; θ̇d, θ̈d are not used (set points).
+    A current amplifier u = β(I* − I) (seed 001 eq. 33) with β = r_a supplies −r_a I itself: the goal current
+    that makes the armature voltage equal (11) is I* = v / β. With estimates R_e, K_me and a robot whose gravity
+    is g_e this is the controller of seed 001 Proposition 2.
+
+    It is `pd_desired_gravity` scaled by R K_m⁻¹ with the torque-level gains K_p = K_m R⁻¹ K̄p and
+    K_d = K_m R⁻¹ K̄d of seed 001 Comment 3 (one implementation of the law), and is computed that way.
+    """
+    scale = np.asarray(resistance_ohm, dtype=float) / np.asarray(torque_constant, dtype=float)   # V/(N·m)
+    return scale * pd_desired_gravity(robot, q, dq, qd, dqd, ddqd, kp / scale, kd / scale)

@@ -211,7 +211,8 @@ class DriverCore:
         if set(joints) == set(robot.joint_names):
             joints = tuple(robot.joint_names)   # the robot's names in any order: matched by name
         # otherwise: new names for the robot's joints, in the robot's joint order
-        self.order = JointOrder(joints)          # ConfigError on duplicates
+        # ConfigError on duplicates; commands may carry joints this bus does not have (a gripper): ignored by name
+        self.order = JointOrder(joints, ignore_extra=True)
         self.joints = list(joints)
         n = robot.n
         q0 = np.zeros(n) if len(cfg.initial_positions) == 0 else np.asarray(cfg.initial_positions, dtype=float)

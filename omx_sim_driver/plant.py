@@ -37,25 +37,10 @@ _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
 
 def _drop_stale_kernel_cache() -> None:
-    """numba's on-disk cache of this module's kernels embeds the model kernel they call, but is only checked
-    against this file's own timestamp: when omx_control/model/dynamics.py changes, drop our cache files."""
-    import os
-    from pathlib import Path
-
+    """This module's kernels embed the model's forward dynamics (omx_control/model/dynamics.py)."""
+    from omx_control.kernel_cache import drop_stale_kernel_cache
     from omx_control.model import dynamics
-    cache_dir = Path(__file__).with_name("__pycache__")
-    try:
-        st = os.stat(dynamics.__file__)
-        stamp = f"{st.st_mtime_ns} {st.st_size}"
-        marker = cache_dir / "plant.model_stamp"
-        if marker.is_file() and marker.read_text() == stamp:
-            return
-        for path in cache_dir.glob("plant.*.nb[ic]"):
-            path.unlink()
-        cache_dir.mkdir(exist_ok=True)
-        marker.write_text(stamp)
-    except OSError:    # read-only install: numba falls back to its own cache locations
-        pass
+    drop_stale_kernel_cache(__file__, [dynamics.__file__])
 
 
 _drop_stale_kernel_cache()

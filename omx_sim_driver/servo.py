@@ -358,6 +358,26 @@ def _dc_step_kernel(i0, goal, dq, r, ind, kb, beta, v, dt, saturate, i_end, i_me
         slope[k] = -kb[k] / (r[k] if saturated else rb)
 
 
+@nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def ideal_joint_torque(goal_current_a, torque_constant, current_limit_a, current_a_per_lsb, quantize):
+    """Joint torque (N·m) of the ideal motor for one goal-current write (A): `ServoBank.clamp_goal` (clamp to
+    ±Current Limit, then the 2.69 mA LSB with `quantize`) followed by the ideal `motor_torque`, τ = k_t · goal.
+    The scalar twin of those two methods for compiled rollouts (the GA tuner); test/test_tuner.py checks that
+    both give the same numbers. Torque enabled, no watchdog trip, no overload latched (a 1 s tuning rollout
+    never reaches the 1 s overload window with |goal| below the limit)."""
+    goal = min(max(goal_current_a, -current_limit_a), current_limit_a)
+    if quantize:
+        goal = np.rint(goal / current_a_per_lsb) * current_a_per_lsb
+    return torque_constant * goal
+
+
+@nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def quantized_reading(value, resolution):
+    """A reading at the servo's resolution (rad per pulse, rad/s per LSB): what `ServoBank.report` gives with
+    `quantize` (raw_to_position(position_to_raw(q)) = rint(q / res) · res exactly: the 2048 centre cancels)."""
+    return np.rint(value / resolution) * resolution
+
+
 # ---------------------------------------------------------------------------------------------- the servos
 class ServoBank:
     """The firmware and motor of n servos (or B × n for a batch of arms): state arrays of shape `shape`.

@@ -1,7 +1,7 @@
 """Shared pytest fixtures: an isolated ROS graph per test session, processes, and a probe node.
 
 - Session isolation (at import, before any rclpy.init): ``ROS_DOMAIN_ID`` = a free id in [1, 101]
-  held (flock) for the session, so concurrent sessions on this host never share one (helpers/domains.py),
+  held (flock) for the session, so concurrent sessions on this host never share one (omx_control/domains.py),
   ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``ROS_LOCALHOST_ONLY``
   removed. Child processes inherit it (and the PyPI wheels' bootstrap variables, so they skip the
   ~1 s re-exec).
@@ -38,10 +38,10 @@ _SESSION_DOMAIN = None    # helpers.domains.HeldDomain: this session's ROS domai
 def _isolate_ros_graph() -> int:
     """Hold this session's ROS domain (idempotent: keeps the one this process holds): a free id in [1, 101]
     (ROS 2's safe range on Linux, 0 excluded), locked for the session so no concurrent session on this host
-    picks it (helpers/domains.py)."""
+    picks it (omx_control/domains.py)."""
     global _SESSION_DOMAIN
     if _SESSION_DOMAIN is None:
-        from helpers.domains import hold_domain
+        from omx_control.domains import hold_domain
 
         _SESSION_DOMAIN = hold_domain()
         os.environ["ROS_DOMAIN_ID"] = str(_SESSION_DOMAIN.id)

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import REPO, Probe, Proc, set_parameters_request
-from helpers.domains import hold_domain
+from omx_control.domains import hold_domain
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import SetParameters
 from scipy.optimize import fsolve
@@ -38,7 +38,7 @@ def start(tmp_path, tag, executable, *args, env=None):
 
 
 def private_domain():
-    """A ROS domain of its own (helpers/domains.py: a free id in [1, 101], held until released): the module's
+    """A ROS domain of its own (omx_control.domains: a free id in [1, 101], held until released): the module's
     loop stays up while other tests here start their own, and a loop that hears another loop's driver is not
     this test's loop."""
     return hold_domain()

@@ -202,7 +202,7 @@ def test_current_command_is_torque_over_torque_constant_and_saturated(probe, con
 @pytest.mark.parametrize("names, position, reason", [
     (NAMES, [0.0, math.nan, 0.0, 0.0], "NaN"),
     (NAMES[:3], [0.0, 0.0, 0.0], "missing joint"),
-    (["joint1", "joint2", "joint3", "jointX"], [0.0] * 4, "unknown joint"),
+    (["joint1", "joint2", "joint3", "jointX"], [0.0] * 4, "missing joint"),   # jointX ignored, joint4 absent
     (NAMES, [0.0, 0.0, 0.0], "length mismatch"),
 ])
 def test_bad_joint_states_are_skipped_and_reported(probe, controller, names, position, reason):
@@ -617,3 +617,28 @@ def test_a_goal_received_before_the_first_state_is_applied_at_the_first(launch):
     finally:
         probe.close()
     assert proc.stop() == 0
+
+
+def test_joint_states_with_extra_and_reordered_joints_are_answered(probe, controller):
+    """Issue 13: joint_states as ros2_control's joint_state_broadcaster publishes the OM-X — the arm joints plus
+    `gripper_left_joint`, in its own order — are answered like the arm's own: the command is G(θ) + Kp(θd − θ) for
+    the arm joints picked by name (the gripper's values ignored), and the extra name is noted once (log line,
+    diagnostics ignored_joints)."""
+    names = ["gripper_left_joint", "joint2", "joint4", "joint1", "joint3"]
+    q = np.array([0.01, -0.02, 0.015, -0.01])                      # joint1..joint4
+    by_name = dict(zip(NAMES, q)) | {"gripper_left_joint": 0.7}
+    answers = []
+    for _ in range(3):
+        stamp = probe.now_ns()
+        probe.states.publish(joint_state(names, stamp, position=[by_name[n] for n in names],
+                                         velocity=[0.0] * 5))
+        assert probe.wait_until(lambda: probe.answer("goal_current", stamp) is not None, 5.0), controller.stderr
+        answers.append(probe.answer("goal_current", stamp))
+    kp = np.array([27.2611, 27.9522, 19.1607, 21.2494])
+    ref = np.array(probe.reference_for(answers[-1]).position)
+    expected = np.clip(ROBOT.gravity(q) + kp * (ref - q), -4.0, 4.0)
+    assert list(answers[-1].name) == NAMES
+    assert np.array(answers[-1].effort) * KT == pytest.approx(expected, abs=1e-9)
+    assert wait_for_log(controller, "joint_states also carry ['gripper_left_joint']: not driven here, ignored", 5.0)
+    assert loop_values(probe, lambda v: "gripper_left_joint" in v["ignored_joints"])
+    assert controller.stderr.count("not driven here, ignored") == 1

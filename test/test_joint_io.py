@@ -147,3 +147,40 @@ def test_nan_and_inf_rejected_as_non_finite_also_when_a_limit_is_given(bad):
 def test_limit_given_as_list_accepts_values_inside():
     out = order_joint_values(list(JOINTS), [0.9, -1.9, 2.9, -3.9], JOINTS, limit=[1.0, 2.0, 3.0, 4.0])
     np.testing.assert_array_equal(out, [0.9, -1.9, 2.9, -3.9])
+
+
+# ------------------------------------------------------------- extra joints (issue 13: ros2_control's broadcaster)
+BROADCASTER = ["gripper_left_joint", "joint2", "joint4", "joint1", "joint3"]   # arm joints + gripper, own order
+
+
+def test_extra_joints_are_ignored_by_name_when_asked_and_named_in_extra():
+    """joint_state_broadcaster order with the gripper: the arm joints are picked by name, the gripper is skipped
+    (its NaN is not ours to judge) and reported in `extra`, on the first and on the cached permutation."""
+    order = JointOrder(JOINTS, ignore_extra=True)
+    for _ in range(2):                                         # built, then cached
+        out = order.order(BROADCASTER, [math.nan, 2.0, 4.0, 1.0, 3.0], field="position", limit=10.0)
+        np.testing.assert_array_equal(out, [1.0, 2.0, 3.0, 4.0])
+        assert order.extra == ("gripper_left_joint",)
+    order.order(list(JOINTS), [1.0, 2.0, 3.0, 4.0])            # the fast path: nothing skipped
+    assert order.extra == ()
+    assert order.order_optional(BROADCASTER, [], field="effort") is None
+
+
+@pytest.mark.parametrize("names, values, reason", [
+    (["gripper_left_joint", "joint2", "joint4", "joint1"], [0.0] * 4, MISSING),           # joint3 absent
+    (["gripper_left_joint", "joint2", "joint4", "joint1", "joint1"], [0.0] * 5, DUPLICATE),
+    (["gripper", "gripper", "joint1", "joint2", "joint3", "joint4"], [0.0] * 6, DUPLICATE),
+    (BROADCASTER, [0.0] * 4, LENGTH),
+    (BROADCASTER, [0.0, 0.0, math.inf, 0.0, 0.0], NON_FINITE),                              # joint4 is ours
+    (BROADCASTER, [0.0, 0.0, 0.0, 0.0, 1e9], MAGNITUDE),                                    # joint3 is ours
+])
+def test_with_extra_joints_ignored_missing_duplicate_length_and_values_of_our_joints_stay_errors(names, values,
+                                                                                                  reason):
+    order = JointOrder(JOINTS, ignore_extra=True)
+    with pytest.raises(JointInputError) as info:
+        order.order(names, values, field="position", limit=10.0)
+    assert info.value.reason == reason
+
+
+def test_extra_joints_are_unknown_names_by_default():
+    assert reason_of(BROADCASTER, [0.0] * 5) == UNKNOWN

@@ -145,3 +145,24 @@ def test_batch_of_100_gain_sets_equals_one_by_one(name):
     for i in (0, 37, 99):
         single = law(ROBOT, q[i], dq[i], QD, DQD, DDQD, kp[i], kd[i])
         assert together[i] == pytest.approx(single, abs=1e-12)
+
+
+@pytest.mark.parametrize("name", ["pdgc", "pd_desired_gravity", "pd"])
+def test_the_node_s_compiled_set_point_law_equals_the_numpy_law_bit_for_bit(name):
+    """laws.SetPointLaw (the controller's tick; the same kernel, set_point_torque_lanes, as the tuner's rollouts) =
+    saturate(law(...)) exactly (seed 000 eq. 54, seed 001 eq. 11 at torque level, seed 002 eq. 2 with θ̇d = 0), at
+    500 random states inside and beyond the ±4 N·m limit; `pd` with θ̇d ≠ 0 is left to the numpy law."""
+    from omx_control import laws
+    robot = load_robot("omx_x")
+    rng = np.random.default_rng(7)
+    compiled = laws.SetPointLaw(name, robot, 4.0)
+    worst = 0.0
+    for _ in range(500):
+        q, dq, qd = rng.uniform(-1.5, 1.5, 4), rng.normal(0.0, 2.0, 4), rng.uniform(-1.5, 1.5, 4)
+        kp, kd = rng.uniform(0.1, 60.0, 4), rng.uniform(0.01, 3.0, 4)
+        expected = laws.saturate(laws.LAWS[name](robot, q, dq, qd, np.zeros(4), np.zeros(4), kp, kd), 4.0)
+        got = compiled(q, dq, qd, kp, kd)
+        np.testing.assert_array_equal(got, expected)
+        worst = max(worst, np.abs(expected).max())
+    assert worst == 4.0                                         # the saturation was exercised
+    assert compiled.handles(np.zeros(4)) and compiled.handles(np.ones(4)) == (name != "pd")

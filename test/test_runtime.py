@@ -138,7 +138,7 @@ def test_session_domain_is_held_in_1_101_localhost_and_inherited_by_children(lau
     it with discovery limited to localhost."""
     import os
 
-    from helpers.domains import hold_domain, is_held_elsewhere
+    from omx_control.domains import hold_domain, is_held_elsewhere
     assert 1 <= ros_domain <= 101 and os.environ["ROS_DOMAIN_ID"] == str(ros_domain)
     assert is_held_elsewhere(ros_domain)
     held = []
@@ -461,7 +461,7 @@ def test_a_node_in_another_domain_is_not_seen_by_the_probe(launch, probe, ros_do
     import os
 
     from conftest import Probe
-    from helpers.domains import hold_domain
+    from omx_control.domains import hold_domain
     other = hold_domain()                              # also in [1, 101], never ours, nobody else's
     try:
         outsider = launch(sys.executable, SAMPLE, env={"ROS_DOMAIN_ID": str(other.id)})

@@ -14,8 +14,8 @@ import numpy as np
 
 
 def precompile(verbose: bool = True) -> float:
-    """Run every kernel entry point once (single configuration and batch, ideal and dc_motor plant); returns
-    the wall time in s."""
+    """Run every kernel entry point once (single configuration and batch, ideal and dc_motor plant, the tuner's
+    rollout kernel); returns the wall time in s."""
     from omx_sim_driver.plant import Plant
     from omx_sim_driver.servo import ServoBank, load_servo_params
 
@@ -40,6 +40,14 @@ def precompile(verbose: bool = True) -> float:
                 plant = Plant(robot, servos, rate_hz=1000.0, substeps=1)
                 plant.warm_up()
                 plant.step(np.zeros(shape))
+    # the GA tuner's rollout kernel (omx_control.tuner.rollout), both integrators, the early-abort path
+    from ..tuner.rollout import FastRollout, StepTask
+    task = StepTask(duration_s=0.01)
+    gains = np.full((2, 4), 10.0), np.full((2, 4), 0.5)
+    for integrator in ("verlet", "heun"):
+        rollout = FastRollout(task, integrator=integrator)
+        rollout(*gains, record=True)
+        rollout(*gains, abort_index="ISE", abort_above=np.zeros(2))
     elapsed = time.perf_counter() - start
     if verbose:
         print(f"omx_control: numba kernels ready ({elapsed:.1f} s)", file=sys.stderr)

@@ -26,6 +26,8 @@ holds the position measured then (bumpless: u = G(θ) − Kd θ̇ for pdgc) and 
 a sample clock that went back (a new driver in lockstep) restarts the clock epoch and holds too.
 Malformed input on any topic is refused and counted at a cost that does not grow with its size
 (wire limits, `runtime.subscribe_bounded`); refusals are logged at most once per second per reason.
+Joints a message carries beyond the controller's `joints` (ros2_control's joint_state_broadcaster adds the
+gripper's) are ignored by name: noted once (log, diagnostics `ignored_joints`), not an error.
 Diagnostics (`diagnostics`, 1 Hz, status "<node>: loop"): answered / skipped / bad / stale samples,
 the measured rate, the gains in use and why.
 """
@@ -151,7 +153,10 @@ class Controller(Node):
             raise ConfigError(f"parameter 'joints' = {joints}: expected the joints of robot "
                               f"{self.robot.name!r}, {list(self.robot.joint_names)}")
         self.names = list(joints)
-        self.order = JointOrder(self.names)
+        # joint_states / goal may carry joints this controller does not drive (ros2_control's joint_state_broadcaster
+        # publishes the OM-X's gripper joints beside the arm's): picked by name, the rest ignored (issue 13)
+        self.order = JointOrder(self.names, ignore_extra=True)
+        self.ignored_joints: list[str] = []     # extra names seen in joint_states, each noted once
         n = len(self.names)
         settings = {
             "control_law": declare(self, "control_law", defaults["control_law"],
@@ -258,6 +263,8 @@ class Controller(Node):
         same_gains = all(previous.get(key) == settings[key] for key in ("control_law", "kp", "kd"))
         self.law_name = settings["control_law"]
         self.law = laws.LAWS[self.law_name]
+        self.set_point_law = (laws.SetPointLaw(self.law_name, self.robot, float(settings["torque_limit"]))
+                              if self.law_name in laws.SET_POINT_LAWS else None)
         self.kp_configured = np.array(settings["kp"], dtype=float)
         self.kd_configured = np.array(settings["kd"], dtype=float)
         if not (same_gains and self._fallback is not None and settings["fallback_gains"]):
@@ -314,6 +321,8 @@ class Controller(Node):
             self.bad_states += 1
             self.warnings.note(f"bad joint_states skipped ({err.reason})", str(err))
             return False
+        if self.order.extra:
+            self._note_extra(self.order.extra)
         sec, nanosec = sample.sec, sample.nanosec
         stamp_ns = sec * 1_000_000_000 + nanosec
         age_ns = self._now_ns() - stamp_ns
@@ -323,8 +332,10 @@ class Controller(Node):
             self._match_effort(sample, stamp_ns)
         t = (stamp_ns - self._epoch_ns) * 1e-9
         qd, dqd, ddqd = self.schedule.sample(t)
-        u = laws.saturate(self.law(self.robot, q, dq, qd, dqd, ddqd, self.kp, self.kd),
-                          self.torque_limit)
+        if self.set_point_law is not None and self.set_point_law.handles(dqd):
+            u = self.set_point_law(q, dq, qd, self.kp, self.kd)     # the tuner's compiled law (laws.SetPointLaw)
+        else:
+            u = laws.saturate(self.law(self.robot, q, dq, qd, dqd, ddqd, self.kp, self.kd), self.torque_limit)
         if self.interface == "current":
             self.pub_current.publish(sec, nanosec, u / self.torque_constant)
         else:
@@ -370,6 +381,8 @@ class Controller(Node):
         self.order.order(self.names, q, field="position", limit=POSITION_LIMIT)
         for law in laws.LAWS.values():
             u = laws.saturate(law(self.robot, q, zero, q, zero, zero, self.kp, self.kd), self.torque_limit)
+        for name in laws.SET_POINT_LAWS:                     # the compiled path: loaded from numba's cache here
+            u = laws.SetPointLaw(name, self.robot, self.torque_limit)(q, zero, q, self.kp, self.kd)
         for publisher, values in ((self.pub_current, (u,)), (self.pub_effort, (u,)),
                                   (self.pub_reference, (q, zero, u))):
             publisher.serialize(0, 0, *values)
@@ -507,7 +520,7 @@ class Controller(Node):
             points = msg.points
             if not points:
                 raise ValueError("trajectory has no points")
-            order = JointOrder(self.names)
+            order = JointOrder(self.names, ignore_extra=True)
             positions = [order.order(msg.joint_names, pt.positions, field="positions",
                                      limit=POSITION_LIMIT) for pt in points]
 
@@ -538,6 +551,14 @@ class Controller(Node):
         self._set_goal(apply, f"trajectory of {len(points)} points", "trajectory")
 
     # ------------------------------------------------------------------ housekeeping (not the tick)
+    def _note_extra(self, extra):
+        """Joints in joint_states that this controller does not drive: each name noted once (diagnostics, one log
+        line from housekeeping), not an error."""
+        new = [name for name in extra if name not in self.ignored_joints]
+        if new:
+            self.ignored_joints.extend(new)
+            self._events.append(("info", f"joint_states also carry {new}: not driven here, ignored"))
+
     def housekeeping(self):
         """Slow steady timer: stale detection, deferred log lines, sample-rate stability check."""
         events, self._events = self._events, []
@@ -681,7 +702,8 @@ class Controller(Node):
         values = {
             "answered_states": self.answered_count, "skipped_states": self.states.skipped,
             "unanswered_samples": self.sample_gaps,
-            "bad_states": self.bad_states, "stale_states": self.stale_samples, "stale": self._stale,
+            "bad_states": self.bad_states, "ignored_joints": self.ignored_joints,
+            "stale_states": self.stale_samples, "stale": self._stale,
             "answered_rate_hz": "unknown" if rate is None else f"{rate:.1f}",
             "command_delay_periods": "unknown" if self._delay_measured is None else self._delay_measured,
             **{f"state_age_{name}_ms": f"{1e3 * value:.3f}" for name, value in

@@ -38,6 +38,7 @@ from omx_control.model import load_robot
 
 PROGRAM = "omx_goal"
 SETTLE_WINDOW_S = 0.05
+CONTROLLER_GRACE_S = 3.0     # s: then a goal goes to whatever reads the topic (a controller named otherwise)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -153,7 +154,7 @@ class GoalCli(Node):
                        "trajectory": ("trajectory", JointTrajectory)}[args.kind]
         self.topic = topic
         self.pub = self.create_publisher(kind, topic, runtime.LATCHED_QOS)
-        self.order = JointOrder(robot.joint_names)
+        self.order = JointOrder(robot.joint_names, ignore_extra=True)   # e.g. a gripper beside the arm
         self.started = time.monotonic()
         self.sent_at = None
         self.settled_since = None
@@ -161,15 +162,29 @@ class GoalCli(Node):
         if args.wait:
             self.create_subscription(JointState, "joint_states", self.on_state, runtime.SENSOR_QOS)
 
+    def _controller_matched(self, now) -> bool:
+        """Publish once every reader the graph shows on the topic has matched this publisher and one of them is a
+        controller's (node name ending in "controller"; after CONTROLLER_GRACE_S any reader will do, for a
+        controller renamed otherwise). The controller reads goals volatile (runtime.GOAL_QOS), so a goal sent
+        when only a recorder had matched (`omx_recorder`, `ros2 bag record`) would never reach it."""
+        matched = self.pub.get_subscription_count()
+        if matched == 0:
+            return False
+        readers = self.get_subscriptions_info_by_topic(self.pub.topic_name)
+        if matched < len(readers):
+            return False                         # discovered, not matched yet
+        return any(r.node_name.endswith("controller") for r in readers) or now - self.started > CONTROLLER_GRACE_S
+
     def on_spin(self):
         now = time.monotonic()
         if self.sent_at is None:
-            if self.pub.get_subscription_count() > 0:
+            if self._controller_matched(now):
                 if self.args.kind != "trajectory":  # a trajectory stamped 0 starts on arrival
                     self.msg.header.stamp = self.get_clock().now().to_msg()
                 self.pub.publish(self.msg)
                 self.pub.wait_for_all_acked(RclDuration(seconds=1.0))
                 self.sent_at = now
+                self.matched_at_send = self.pub.get_subscription_count()
                 if not self.args.wait:
                     request_exit(0)
             elif now - self.started > self.args.timeout:
@@ -177,6 +192,13 @@ class GoalCli(Node):
                       f"{self.args.timeout:g} s", file=sys.stderr, flush=True)
                 request_exit(1)
             return
+        matched = self.pub.get_subscription_count()
+        if matched > self.matched_at_send:
+            # a reader that matched after the goal went out (a controller discovered late, beside a recorder that
+            # was first): it reads goals volatile and never saw it, so it is sent again (readers that had it get a
+            # duplicate of the same goal: the same target)
+            self.pub.publish(self.msg)
+        self.matched_at_send = matched
         if now - self.sent_at > self.args.timeout:
             detail = f" (last error {self.last_error:.3g})" if self.last_error is not None else \
                 " (no joint_states received)"

@@ -1,0 +1,90 @@
+"""Benchmark of the GA tuner (issue 8): `omx_tuner --all` at the paper's settings, against a per-individual loop.
+
+Prints, for the paper's budget (5 criteria × population 100 × 90 generations of 1 s rollouts at 4 kHz):
+  * wall time of the five GA runs (the tuner's fast engine, all cores), rollouts run / aborted, rollouts/s;
+  * the per-individual baseline measured in the same run: one gain set at a time through the driver's Plant
+    (RK4, 1 substep per period) + the controller's numpy law in a Python loop over the samples — the
+    "per-individual RK4 loop" of the issue — timed on a few rollouts and extrapolated to the budget;
+  * the speed-up, peak memory (ru_maxrss) and the tuned cost vs the Table III gains' cost per criterion.
+
+    python bench/bench_tuner.py [--population 100] [--generations 90] [--baseline-rollouts 3] [--integrator verlet]
+"""
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import time
+
+import numpy as np
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--population", type=int, default=100)
+    parser.add_argument("--generations", type=int, default=90)
+    parser.add_argument("--baseline-rollouts", type=int, default=3)
+    parser.add_argument("--integrator", choices=("verlet", "heun"), default="verlet")
+    parser.add_argument("--no-abort", action="store_true", help="evaluate every offspring to t_f")
+    args = parser.parse_args()
+
+    import numba as nb
+
+    from omx_control.tuner import ga, report
+    from omx_control.tuner.rollout import FastRollout, StepTask, plant_rollout
+
+    task = StepTask()
+    FastRollout(task, integrator=args.integrator)(np.full((2, 4), 10.0), np.full((2, 4), 0.5))   # load the cache
+
+    # per-individual baseline: the driver's and the controller's code, one gain set at a time
+    kp, kd = report.paper_gains("ise")
+    start = time.perf_counter()
+    for _ in range(args.baseline_rollouts):
+        plant_rollout(task, kp[None], kd[None], substeps=1)
+    per_rollout = (time.perf_counter() - start) / args.baseline_rollouts
+
+    # the fast engine on one population, no GA (kernel throughput)
+    rng = np.random.default_rng(0)
+    pop_kp = 10 ** rng.uniform(0, 2, (args.population, 4))
+    pop_kd = 10 ** rng.uniform(-2, 0.6, (args.population, 4))
+    kernel_rate = {}
+    for threads in (1, nb.config.NUMBA_NUM_THREADS):
+        fast = FastRollout(task, threads=threads, integrator=args.integrator)
+        start = time.perf_counter()
+        fast(pop_kp, pop_kd)
+        kernel_rate[threads] = args.population / (time.perf_counter() - start)
+
+    # the five GA runs (what `omx_tuner --all` does, without the file writing and plots)
+    rows, total, aborted = [], 0, 0
+    start = time.perf_counter()
+    for criterion in ga.CRITERIA:
+        settings = ga.TuningSettings(criterion=criterion, population=args.population,
+                                     generations=args.generations, seed=0, integrator=args.integrator,
+                                     early_abort=not args.no_abort)
+        result = ga.tune(task, settings)
+        total += result.evaluations
+        aborted += result.aborted
+        pkp, pkd = report.paper_gains(criterion)
+        paper = ga.CostFunction(task, settings)(np.concatenate([pkp, pkd])[None])[0]
+        rows.append((criterion, result.cost, paper, result.elapsed_s))
+        print(f"  {criterion:5s} tuned {result.cost:.6g}  Table III {paper:.6g}  ratio {result.cost / paper:.4f}"
+              f"  {result.elapsed_s:.1f} s", flush=True)
+    wall = time.perf_counter() - start
+    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    baseline = per_rollout * total
+    print(f"budget: 5 x {args.population} x {args.generations} -> {total} rollouts of {task.duration_s} s at "
+          f"{task.rate_hz:g} Hz ({aborted} stopped early: could not survive), integrator {args.integrator}, "
+          f"{nb.config.NUMBA_NUM_THREADS} numba threads")
+    print(f"wall time (5 GA runs): {wall:.1f} s   -> {total / wall:.0f} rollouts/s")
+    print("kernel alone (one population, no abort): " + ", ".join(
+        f"{rate:.0f} rollouts/s on {threads} thread(s)" for threads, rate in kernel_rate.items()))
+    print(f"per-individual baseline (Plant RK4 + numpy law, Python loop): {per_rollout * 1e3:.1f} ms/rollout "
+          f"-> {baseline:.0f} s for the budget; speed-up {baseline / wall:.0f}x")
+    print(f"peak memory (max RSS): {peak_mib:.0f} MiB")
+    beaten = sum(1 for _, t, p, _ in rows if t <= p)
+    print(f"tuned cost <= Table III cost: {beaten}/5")
+    return 0 if beaten == 5 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
