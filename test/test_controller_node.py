@@ -262,7 +262,7 @@ def test_trajectory_with_bad_timing_or_names_is_refused(probe, controller):
                                timeout=5.0), controller.stderr
     traj.joint_names = ["a", "b", "c", "d"]
     probe.trajectory.publish(traj)
-    assert wait_for_log(controller, "trajectory refused: positions: unknown joint name", timeout=5.0), \
+    assert wait_for_log(controller, "trajectory refused: positions: missing joint name", timeout=5.0), \
         controller.stderr
     traj.joint_names = NAMES
     traj.points = traj.points[:1]
