@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -209,7 +208,9 @@ def main():
         echo_main()
         return
 
-    os.environ["ROS_DOMAIN_ID"] = str(random.randint(1, 101))
+    from omx_control.domains import hold_domain
+    held = hold_domain()                # a free id in 1-101, held while the bench runs
+    os.environ["ROS_DOMAIN_ID"] = str(held.id)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     import rclpy
 
