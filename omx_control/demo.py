@@ -181,9 +181,10 @@ def run_loop(gains: Path, out: Path, env: dict, started: float) -> Path:
                            logs, env)
         children.append(controller)
         controller.wait_for("ready", 120.0, "start")
-        # the recorder subscribes to a topic once it has a publisher: `goal` gets one with omx_goal (latched)
+        # the recorder subscribes to a topic once it has a publisher (`goal` gets one with omx_goal, latched);
+        # the step waits until the states and references are reaching the bag, not just subscribed
         for topic in ("joint_states", "reference"):
-            recorder.wait_for(f"recording /{topic} ", 120.0, "start")
+            recorder.wait_for(f"receiving /{topic}", 120.0, "start")
         _progress("start", "driver, controller and recorder up", started)
 
         clock = SampleClock()

@@ -148,13 +148,19 @@ class AnswerLatency:
         self.answers = 0
         self.late = 0
         self.first_ns = None                         # latency of the first answer since start (kept on reset)
+        self._from = 0                               # the first sample counted (the newest one at the last reset)
 
-    def reset_statistics(self) -> None:
-        """Count from now on."""
+    def reset_statistics(self, newest_sample: int = 0) -> None:
+        """Count from now on: answers to `newest_sample` (the one out at the reset) and later samples only, so
+        that the answered samples never exceed the samples published since the reset (answers still in flight
+        for older samples are not counted)."""
         self.latency = DelayHistogram()
         self.answers = self.late = 0
+        self._from = int(newest_sample)
 
     def answered(self, k: int, latency_ns: int) -> None:
+        if k < self._from:
+            return                                   # a sample published before the last reset
         slot = k % self._sample.size
         if self._sample[slot] == k:
             return                                   # a second answer to the same sample

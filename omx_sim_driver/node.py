@@ -234,7 +234,7 @@ class DriverNode(Node):
             response.success, response.message = False, "no realtime statistics (lockstep, or not started)"
             return response
         self.scheduler.reset_statistics()
-        self.latency.reset_statistics()
+        self.latency.reset_statistics(self.core.published_step)   # answers to older samples: not counted
         response.success, response.message = True, "realtime statistics reset"
         return response
 

@@ -372,8 +372,9 @@ def test_lockstep_pi4_step_recorded_and_analysed_matches_the_probe(tmp_path):
         env = dict(loop.env, PYTHONUNBUFFERED="1", PYTHONPATH=str(REPO))
         recorder = Proc([sys.executable, *RECORDER, "-o", str(bag), "--topics", "joint_states", "reference", "goal"],
                         tmp_path, env, "recorder")
-        assert recorder.wait_for_output("subscribed to every topic", 60), recorder.stderr
-        time.sleep(0.5)
+        # subscribed is not matched: the step must come after the recorder's first states and references
+        for topic in ("joint_states", "reference"):
+            assert recorder.wait_for_output(f"receiving /{topic}", 60), recorder.stderr
         loop.goal(STEP)
         loop.run_for(1.3)
         assert recorder.stop(timeout=20) == 0, recorder.stderr

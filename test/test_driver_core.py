@@ -168,9 +168,14 @@ def test_answer_latency_counts_first_answers_late_ones_and_unanswered_samples():
     assert stats["answer_latency_p50_s"] == pytest.approx(400e-6, abs=2e-6)
     assert stats["answer_latency_max_s"] == pytest.approx(1.5e-3)
     assert stats["first_answer_latency_s"] == pytest.approx(400e-6)
-    lat.reset_statistics()
+    lat.reset_statistics(newest_sample=100)
     assert lat.stats(published=1)["answered_samples"] == 0
     assert lat.stats(published=1)["first_answer_latency_s"] == pytest.approx(400e-6)   # since start
+    lat.answered(99, 2_000_000)                         # in flight across the reset: a sample published before it
+    lat.answered(100, 300_000)                          # the one out at the reset: counted
+    stats = lat.stats(published=1)
+    assert stats["answered_samples"] == 1 and stats["late_answers"] == 0
+    assert stats["answer_latency_max_s"] == pytest.approx(300e-6)
 
 
 def test_period_scheduler_reset_statistics_keeps_the_schedule():

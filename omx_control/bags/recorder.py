@@ -72,6 +72,7 @@ class Recorder(Node):
         self.error = None
         self._subscriptions_by_topic = {}
         self._all_subscribed = False
+        self._silent = set()                 # subscribed topics whose first message has not come yet
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._deadline = time.monotonic() + duration_s if duration_s > 0 else None
         print(f"{PROGRAM}: recording {', '.join(self.waiting)} into {bag.path}", flush=True)
@@ -108,6 +109,7 @@ class Recorder(Node):
             self._subscriptions_by_topic[topic] = self.create_subscription(
                 runtime.message_type(msgtype), topic, on_message, matching_qos(publishers), raw=True)
             self.get_logger().info(f"recording {topic} ({msgtype})")
+            self._silent.add(topic)
         if not self.waiting and not self._all_subscribed:
             self._all_subscribed = True
             print(f"{PROGRAM}: subscribed to every topic", flush=True)
@@ -115,6 +117,11 @@ class Recorder(Node):
                 self._discovery.cancel()
 
     def flush(self) -> None:
+        """Timer: write out what is due; say once per topic when its first message is in the bag (a subscription
+        exists before its publishers have matched it: wait on this line, not on "recording", to start a run)."""
+        for topic in [t for t in self._silent if self.bag.counts.get(t, 0)]:
+            self._silent.discard(topic)
+            print(f"{PROGRAM}: receiving {topic}", flush=True)
         try:
             self.bag.flush_due()
         except BagError as exc:
