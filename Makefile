@@ -10,8 +10,9 @@ venv: $(STAMP)
 
 $(STAMP): setup.py setup.cfg package.xml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test]'
+	# PYTHONWARNINGS: setuptools' editable-install notices are for package authors, not for users of `make`
+	PYTHONWARNINGS=ignore $(PY) -m pip install -q --upgrade pip
+	PYTHONWARNINGS=ignore $(PY) -m pip install -q -e '.[test]'
 	$(PY) -m omx_control.cli.precompile
 	touch $(STAMP)
 

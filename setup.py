@@ -37,7 +37,7 @@ setup(
     ],
     python_requires=">=3.10",
     install_requires=CORE,
-    extras_require={"ros": ROS, "test": ROS + ["pytest>=7"]},
+    extras_require={"ros": ROS, "test": ROS + ["pytest>=7", "colcon-common-extensions>=0.3"]},
     zip_safe=True,
     maintainer="omx_control developers",
     maintainer_email="omx_control@example.com",
