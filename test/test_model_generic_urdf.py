@@ -27,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
+from helpers.rk4 import rk4
 
 from omx_control.config import config_path
 from omx_control.model import dynamics as dyn
@@ -373,20 +374,9 @@ def pinocchio_rk4_in_chain_coordinates(yaml_path, theta0, dtheta0, h, steps, rec
     a = np.array(spec["chain_map"], dtype=float) if spec.get("chain_map") is not None else np.eye(model.nv)
     a_inv = np.linalg.inv(a)
     zero = np.zeros(model.nv)
-    f = lambda x, v: pin.aba(model, data, x, v, zero).copy()
-    x, v = a @ np.asarray(theta0, float), a @ np.asarray(dtheta0, float)
-    thetas, rates = [], []
-    for k in range(1, steps + 1):
-        a1 = f(x, v)
-        a2 = f(x + h / 2 * v, v + h / 2 * a1)
-        a3 = f(x + h / 2 * (v + h / 2 * a1), v + h / 2 * a2)
-        a4 = f(x + h * (v + h / 2 * a2), v + h * a3)
-        x = x + h / 6 * (v + 2 * (v + h / 2 * a1) + 2 * (v + h / 2 * a2) + (v + h * a3))
-        v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-        if k % record_every == 0:
-            thetas.append(a_inv @ x)
-            rates.append(a_inv @ v)
-    return np.array(thetas), np.array(rates)
+    xs, vs = rk4(lambda x, v: pin.aba(model, data, x, v, zero).copy(), a @ np.asarray(theta0, float),
+                 a @ np.asarray(dtheta0, float), h, steps, record_every)
+    return xs @ a_inv.T, vs @ a_inv.T
 
 
 # robot: (YAML, θ0 rad, θ̇0 rad/s). The horizontal chen2003 coasts (G = 0: zero torque moves it only from a moving

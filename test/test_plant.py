@@ -5,6 +5,7 @@ joint stops, payload, friction, batch independence and the dc_motor coupling eac
 """
 import numpy as np
 import pytest
+from helpers.rk4 import rk4
 
 from omx_control.config import config_path
 from omx_control.model import load_robot
@@ -22,23 +23,13 @@ def make_plant(shape=(4,), rate=1000.0, substeps=4, q0=Q_START, motor_model="ide
 
 
 def pinocchio_free_fall(q0, duration, h=1e-4):
-    """Reference: Pinocchio ABA (τ = 0) + classical RK4 with step h; returns t (K,), q (K, 4) every h."""
+    """Reference: Pinocchio ABA (τ = 0) + classical RK4 with step h; returns t (K,), q (K, 4) every h, from t = 0."""
     import pinocchio as pin
     model = pin.buildModelFromUrdf(str(config_path("robots", "omx_x.urdf")))
     data = model.createData()
-    f = lambda q, v: pin.aba(model, data, q, v, np.zeros(model.nv)).copy()
-    q, v = np.array(q0, float), np.zeros(model.nv)
-    ts, qs = [0.0], [q.copy()]
-    for k in range(int(round(duration / h))):
-        a1 = f(q, v)
-        a2 = f(q + h / 2 * v, v + h / 2 * a1)
-        a3 = f(q + h / 2 * (v + h / 2 * a1), v + h / 2 * a2)
-        a4 = f(q + h * (v + h / 2 * a2), v + h * a3)
-        q = q + h / 6 * (v + 2 * (v + h / 2 * a1) + 2 * (v + h / 2 * a2) + (v + h * a3))
-        v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-        ts.append((k + 1) * h)
-        qs.append(q.copy())
-    return np.array(ts), np.array(qs)
+    steps = int(round(duration / h))
+    qs, _ = rk4(lambda q, v: pin.aba(model, data, q, v, np.zeros(model.nv)).copy(), q0, np.zeros(model.nv), h, steps)
+    return np.arange(steps + 1) * h, np.vstack([np.asarray(q0, float)[None], qs])
 
 
 @pytest.mark.parametrize("q_start", [Q_START, np.zeros(4)], ids=["issue_pose", "upright"])
@@ -243,18 +234,10 @@ def test_chain_map_robot_matches_rk4_around_the_public_forward_dynamics():
     plant = Plant(robot, servos, rate_hz=1000.0, substeps=4, q0=[0.2, -0.3])
     goal = np.array([0.3, -0.2])
     tau = servos.torque_constant * goal
-    q, dq, h = np.array([0.2, -0.3]), np.zeros(2), 0.25e-3
-    f = robot.forward_dynamics
     for _ in range(200):
         plant.step(goal)
-        for _ in range(4):
-            a1 = f(q, dq, tau)
-            a2 = f(q + h / 2 * dq, dq + h / 2 * a1, tau)
-            a3 = f(q + h / 2 * (dq + h / 2 * a1), dq + h / 2 * a2, tau)
-            a4 = f(q + h * (dq + h / 2 * a2), dq + h * a3, tau)
-            q = q + h / 6 * (dq + 2 * (dq + h / 2 * a1) + 2 * (dq + h / 2 * a2) + (dq + h * a3))
-            dq = dq + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-    assert plant.q == pytest.approx(q, abs=1e-9)
+    qs, _ = rk4(lambda q, dq: robot.forward_dynamics(q, dq, tau), [0.2, -0.3], np.zeros(2), 0.25e-3, 800)
+    assert plant.q == pytest.approx(qs[-1], abs=1e-9)
     assert np.max(np.abs(plant.q - [0.2, -0.3])) > 0.01
 
 
