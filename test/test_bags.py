@@ -403,3 +403,62 @@ def test_lockstep_pi4_step_recorded_and_analysed_matches_the_probe(tmp_path):
         want = metrics.performance_indices(t, STEP - q, de=-dq, t0=segment["t0"], tf=segment["tf"])
         for key in ("IAE", "ISE", "ITAE", "ITSE", "J0"):
             assert segment["indices"][key] == pytest.approx(float(want[key]), rel=1e-9), key
+
+
+# ------------------------------------------------------------------------------------------ the bulk decoder
+def test_bulk_joint_state_decoder_equals_rosbags_message_by_message():
+    """analyze.decode_joint_states (numpy views over messages of one layout, issue 9's soak: a 10-minute 1 kHz bag
+    in seconds) gives, row for row, what rosbags' deserializer reads from the same bytes: stamps exactly, values
+    bit for bit, the last message of a duplicate stamp, names reordered by name, NaN where a field does not fit.
+    The mix: 200 messages of one layout, one with other padding bytes, one in another joint order, one with a
+    gripper joint (another length), one with an empty velocity, one big-endian CDR (rosbags' path), and a stamp
+    sent twice."""
+    from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Time as Time
+    from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState as JointState
+    from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Header as Header
+    store = typestore()
+    names = ["joint1", "joint2", "joint3", "joint4"]
+    rng = np.random.default_rng(7)
+
+    def message(k, order=names, velocity=True, extra=()):
+        values = {n: rng.normal(size=3) for n in [*order, *extra]}
+        keys = [*order, *extra]
+        pick = lambda i: np.array([values[n][i] for n in keys])     # noqa: E731
+        msg = JointState(header=Header(stamp=Time(sec=1_700_000_000 + k // 1000, nanosec=(k % 1000) * 1_000_000),
+                                       frame_id=""), name=keys, position=pick(0),
+                         velocity=pick(1) if velocity else np.empty(0), effort=pick(2))
+        return msg, {n: values[n] for n in names}
+
+    raws, truth = [], {}
+    for k in range(200):
+        msg, values = message(k)
+        raws.append((k, bytes(store.serialize_cdr(msg, JointState.__msgtype__))))
+        truth[k] = values
+    data = bytearray(raws[6][1])
+    pad = data.index(b"joint4") + len("joint4") + 1             # the NUL; the padding follows, up to the count
+    data[pad] = 0xAB
+    raws[6] = (6, bytes(data))
+    for k, kwargs in ((200, {"order": ["joint3", "joint1", "joint4", "joint2"]}),
+                      (201, {"extra": ("gripper_left_joint",)}), (202, {"velocity": False})):
+        msg, values = message(k, **kwargs)
+        raws.append((k, bytes(store.serialize_cdr(msg, JointState.__msgtype__))))
+        truth[k] = values if kwargs.get("velocity", True) else {n: v.copy() for n, v in values.items()}
+        if not kwargs.get("velocity", True):
+            for n in names:
+                truth[k][n][1] = np.nan
+    msg, values = message(203)
+    raws.append((203, bytes(store.serialize_cdr(msg, JointState.__msgtype__, little_endian=False))))
+    truth[203] = values
+    msg, values = message(10)                                    # stamp of message 10 again: this one wins
+    raws.append((204, bytes(store.serialize_cdr(msg, JointState.__msgtype__))))
+    truth[10] = values
+
+    cols = analyze.decode_joint_states(raws, lambda raw: store.deserialize_cdr(raw, JointState.__msgtype__))
+    assert cols.names == names and len(cols) == 204
+    k = (cols.stamp - 1_700_000_000 * 1_000_000_000) // 1_000_000
+    assert np.array_equal(k, np.arange(204))
+    assert cols.log[10] == 204 and cols.log[6] == 6
+    for row, key in enumerate(k):
+        want = np.array([truth[int(key)][n] for n in names])        # (4 joints, 3 fields)
+        got = np.stack([cols.position[row], cols.velocity[row], cols.effort[row]], axis=1)
+        assert np.array_equal(got, want, equal_nan=True), key

@@ -87,15 +87,115 @@ def _one_line(exc: BaseException) -> str:
 
 
 # ------------------------------------------------------------------------------------------ reading
-def _read_joint_states(reader, connection):
-    """{stamp ns: (names, position, velocity, effort, log ns)} of one JointState connection (last one per stamp).
-    (rosbags' deserializer: ~20-40 µs a message here, so ~0.5 s per 10 s of a 1 kHz loop.)"""
-    out = {}
-    for conn, log_ns, raw in reader.messages(connections=[connection]):
-        msg = reader.deserialize(raw, conn.msgtype)
-        stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-        out[stamp] = (list(msg.name), msg.position, msg.velocity, msg.effort, log_ns)
+@dataclass
+class JointColumns:
+    """One JointState topic of a bag as columns, one row per stamp (the last message of a stamp wins), in stamp
+    order: `names` (the first message's), stamps and bag (receive) times (int64 ns), position / velocity / effort
+    (N, n) in `names` order (NaN rows where a message's field is empty or of another size, or lacks a name)."""
+    names: list
+    stamp: np.ndarray
+    log: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.stamp.size)
+
+
+def _address(array: np.ndarray) -> int:
+    return array.__array_interface__["data"][0]
+
+
+def _fields_of(names, sample_names, arrays, n):
+    """The three fields of one message (names `sample_names`), in `names` order; NaN for what does not fit."""
+    order = None
+    if list(sample_names) != list(names) and sample_names:
+        try:
+            order = [list(sample_names).index(j) for j in names]
+        except ValueError:
+            return [np.full(n, np.nan)] * 3
+    out = []
+    for values in arrays:
+        values = np.asarray(values, dtype=float)
+        if order is not None and values.size == len(sample_names):
+            values = values[order]
+        out.append(values if values.size == n else np.full(n, np.nan))
     return out
+
+
+def decode_joint_states(raws, deserialize) -> JointColumns:
+    """[(bag time ns, CDR bytes)] of one JointState topic -> JointColumns.
+
+    A recorded loop sends the same names, frame_id and field sizes in every message, so its messages have one
+    length and differ only in the stamp and the float64 values: those are read for all of them at once as numpy
+    views (~0.1 µs a message) once every other byte, padding included, is checked equal to the first message's.
+    Any other message is parsed alone (omx_control.nodes.wire), or by `deserialize(bytes)` (rosbags) when it is
+    in another representation. (rosbags' deserializer alone: ~10-40 µs a message here.)"""
+    from omx_control.nodes.wire import FIELDS, WireError, parse
+
+    count = len(raws)
+    log = np.fromiter((r[0] for r in raws), dtype=np.int64, count=count)
+    stamp = np.empty(count, dtype=np.int64)
+    try:
+        first = parse(raws[0][1]) if count else None
+    except WireError:
+        first = None
+    if first is None and count:
+        msg = deserialize(raws[0][1])
+        names = list(msg.name)
+    else:
+        names = list(first.name) if first is not None else []
+    n = len(names)
+    columns = {f: np.full((count, n), np.nan) for f in FIELDS}
+    done = np.zeros(count, dtype=bool)
+    if first is not None:
+        data0 = raws[0][1]
+        size = len(data0)
+        base = _address(np.frombuffer(data0, np.uint8))
+        lengths = np.fromiter((len(r[1]) for r in raws), dtype=np.int64, count=count)
+        rows = np.flatnonzero(lengths == size)
+        block = np.frombuffer(b"".join(raws[i][1] for i in rows), np.uint8).reshape(rows.size, size)
+        fixed = np.ones(size, dtype=bool)
+        fixed[4:12] = False                                     # header.stamp: sec, nanosec
+        spans = {}
+        for f in FIELDS:
+            values = getattr(first, f)
+            if values.size:
+                offset = _address(values) - base
+                spans[f] = (offset, values.size)
+                fixed[offset:offset + 8 * values.size] = False
+        same = (block[:, fixed] == block[0, fixed]).all(axis=1)
+        rows, block = rows[same], block[same]
+        seconds = np.ascontiguousarray(block[:, 4:8]).view("<i4")[:, 0].astype(np.int64)
+        nanos = np.ascontiguousarray(block[:, 8:12]).view("<u4")[:, 0].astype(np.int64)
+        stamp[rows] = seconds * 1_000_000_000 + nanos
+        for f, (offset, size_f) in spans.items():
+            if size_f == n:
+                columns[f][rows] = np.ascontiguousarray(block[:, offset:offset + 8 * n]).view("<f8")
+        done[rows] = True
+    for i in np.flatnonzero(~done):
+        data = raws[i][1]
+        try:
+            s = parse(data)
+            sample_names, arrays, stamp_ns = s.name, (s.position, s.velocity, s.effort), s.stamp_ns
+        except WireError:
+            msg = deserialize(data)
+            sample_names = list(msg.name)
+            arrays = (msg.position, msg.velocity, msg.effort)
+            stamp_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        stamp[i] = stamp_ns
+        for f, values in zip(FIELDS, _fields_of(names, sample_names, arrays, n)):
+            columns[f][i] = values
+    # one row per stamp, the last message of a stamp, in stamp order
+    _, last_first = np.unique(stamp[::-1], return_index=True)
+    keep = count - 1 - last_first
+    return JointColumns(names, stamp[keep], log[keep], *(columns[f][keep] for f in FIELDS))
+
+
+def _read_joint_states(reader, connection) -> JointColumns:
+    raws = [(log_ns, raw) for _, log_ns, raw in reader.messages(connections=[connection])]
+    return decode_joint_states(raws, lambda raw: reader.deserialize(raw, connection.msgtype))
 
 
 def load_bag(path) -> BagData:
@@ -137,35 +237,29 @@ def load_bag(path) -> BagData:
     return _join(str(path), states, refs, sorted(commands), counts)
 
 
-def _join(path, states, refs, commands, counts) -> BagData:
+def _join(path, states: JointColumns, refs: JointColumns, commands, counts) -> BagData:
     """Samples whose stamp is on both joint_states and reference, in stamp order; joints in the state's order."""
-    if not states or not refs:
-        empty = [n for n, d in (("/joint_states", states), ("/reference", refs)) if not d]
+    if not len(states) or not len(refs):
+        empty = [n for n, d in (("/joint_states", states), ("/reference", refs)) if not len(d)]
         raise AnalysisError(f"{path}: no messages on {', '.join(empty)}")
-    names = next(iter(states.values()))[0]
-    stamps = sorted(set(states) & set(refs))
-    if len(stamps) < 3:
-        raise AnalysisError(f"{path}: only {len(stamps)} samples have both a joint_states and a reference "
+    names = states.names
+    _, i_state, i_ref = np.intersect1d(states.stamp, refs.stamp, assume_unique=True, return_indices=True)
+    if i_state.size < 3:
+        raise AnalysisError(f"{path}: only {i_state.size} samples have both a joint_states and a reference "
                             "message with the same stamp (expected the controller's answers to the driver)")
-    n = len(names)
-
-    def column(table, index, key_names):
-        rows = []
-        for s in stamps:
-            entry = table[s]
-            values = np.asarray(entry[index], dtype=float)
-            if entry[0] != key_names and entry[0]:
-                order = [entry[0].index(j) for j in key_names]
-                values = values[order] if values.size else values
-            rows.append(values if values.size == n else np.full(n, np.nan))
-        return np.array(rows)
-
-    base = min(states)
-    t = (np.array(stamps, dtype=np.int64) - base) * 1e-9
-    t_log = (np.array([refs[s][4] for s in stamps], dtype=np.int64) - base) * 1e-9
+    ref_fields = [refs.position, refs.velocity, refs.effort]
+    if refs.names != names:
+        if sorted(refs.names) != sorted(names):
+            raise AnalysisError(f"{path}: /reference names {refs.names}, /joint_states names {names}: "
+                                "expected the same joints")
+        order = [refs.names.index(j) for j in names]
+        ref_fields = [f[:, order] for f in ref_fields]
+    base = int(states.stamp.min())
+    t = (states.stamp[i_state] - base) * 1e-9
+    t_log = (refs.log[i_ref] - base) * 1e-9
     return BagData(path=path, names=list(names), t_base_ns=base, t=t,
-                   q=column(states, 1, names), dq=column(states, 2, names),
-                   qd=column(refs, 1, names), dqd=column(refs, 2, names), u=column(refs, 3, names),
+                   q=states.position[i_state], dq=states.velocity[i_state],
+                   qd=ref_fields[0][i_ref], dqd=ref_fields[1][i_ref], u=ref_fields[2][i_ref],
                    t_log=t_log, commands=[((ns - base) * 1e-9, name) for ns, name in commands], counts=counts)
 
 
