@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from omx_control.cli.args import OneLineParser
+
 PROGRAM = "omx_demo"
 STEP = (math.pi / 4, -math.pi / 4, -math.pi / 4, -math.pi / 4)   # rad, URDF angles (DESIGN §7)
 RECORD_AFTER_STEP_S = 2.0          # s of sample time recorded after the step
@@ -263,9 +265,8 @@ def _ratio(a, b) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter,
-                                     epilog=__doc__.split("\n\n", 1)[1])
+    parser = OneLineParser(prog=PROGRAM, description=__doc__.splitlines()[0],
+                           formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n\n", 1)[1])
     parser.add_argument("--gains", type=Path, help="a gain params file: skip the tuning stage")
     parser.add_argument("--criterion", default="ise", choices=("iae", "ise", "itae", "itse", "ptl"),
                         help="criterion to tune for and Table IV row to compare with (default ise)")

@@ -6,9 +6,10 @@ import sys
 
 
 class OneLineParser(argparse.ArgumentParser):
-    """argparse whose errors are one line, ``<prog>: error: <message>``, on stderr and exit 2 (argparse's own
-    prints the usage first)."""
+    """argparse whose errors are one line, ``<executable>: error: <message>``, on stderr and exit 2 (argparse's
+    own prints the usage first). Sub-parsers (``add_subparsers(parser_class=OneLineParser)``) name the executable
+    too, not ``<executable> <command>``."""
 
     def error(self, message):
-        print(f"{self.prog}: error: {message}", file=sys.stderr, flush=True)
+        print(f"{self.prog.split()[0]}: error: {message}", file=sys.stderr, flush=True)
         sys.exit(2)

@@ -23,6 +23,7 @@ import time
 
 from omx_control.nodes import runtime  # first: covers Ctrl-C during the imports below
 from omx_control.nodes.runtime import joint_state, request_exit
+from omx_control.cli.args import OneLineParser
 
 import numpy as np
 from builtin_interfaces.msg import Duration
@@ -41,12 +42,6 @@ SETTLE_WINDOW_S = 0.05
 CONTROLLER_GRACE_S = 3.0     # s: then a goal goes to whatever reads the topic (a controller named otherwise)
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        print(f"{PROGRAM}: error: {message}", file=sys.stderr, flush=True)
-        sys.exit(2)
-
-
 def build_parser():
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--wait", action="store_true", help="wait until the arm settles at the goal")
@@ -55,10 +50,10 @@ def build_parser():
     common.add_argument("--timeout", type=float, default=5.0,
                         help="seconds to wait for a controller / for settling (default 5)")
     common.add_argument("--robot", default="omx_x", help="robot model used to check the goal")
-    parser = _Parser(prog=PROGRAM, formatter_class=argparse.RawDescriptionHelpFormatter,
+    parser = OneLineParser(prog=PROGRAM, formatter_class=argparse.RawDescriptionHelpFormatter,
                      description="Send a goal to the pdgc_controller (DESIGN §3-4).",
                      epilog=__doc__.split("\n\n", 1)[1])
-    sub = parser.add_subparsers(dest="kind", required=True, parser_class=_Parser)
+    sub = parser.add_subparsers(dest="kind", required=True, parser_class=OneLineParser)
     joint = sub.add_parser("joint", parents=[common], help="joint goal (rad)")
     joint.add_argument("q", type=float, nargs="+", help="joint angles, rad, in the robot's order")
     pose = sub.add_parser("pose", parents=[common], help="Cartesian goal (m, rad)")
