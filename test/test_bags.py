@@ -375,6 +375,9 @@ def test_lockstep_pi4_step_recorded_and_analysed_matches_the_probe(tmp_path):
         # subscribed is not matched: the step must come after the recorder's first states and references
         for topic in ("joint_states", "reference"):
             assert recorder.wait_for_output(f"receiving /{topic}", 60), recorder.stderr
+        # and the goal must reach the recorder when it is sent (the step is labelled by the goal's bag time): a
+        # reader matched later gets the latched goal late (seen in CI: labelled "reference")
+        assert loop.probe.wait_for_subscribers(loop.goal_pub, count=2, timeout=60), "recorder never matched goal"
         loop.goal(STEP)
         loop.run_for(1.3)
         assert recorder.stop(timeout=20) == 0, recorder.stderr
