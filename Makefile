@@ -20,8 +20,12 @@ demo: $(STAMP)
 	rm -rf demo_out
 	$(VENV)/bin/omx_demo --out demo_out
 
+# every study runs (outputs in out/NAME) even when one fails its checks; the target fails if any did
 studies: $(STAMP)
-	for s in dynamics pelican robustness; do $(VENV)/bin/omx_study $$s --output-dir out/$$s || exit 1; done
+	status=0; for s in dynamics table4 pelican robustness tracking; do \
+	  extra=; if [ $$s = table4 ]; then extra="--gains config/gains"; fi; \
+	  $(VENV)/bin/omx_study $$s --output-dir out/$$s $$extra || status=1; \
+	done; exit $$status
 
 test: $(STAMP)
 	$(PY) -m pytest -q -ra

@@ -12,11 +12,27 @@ import json
 import sys
 from pathlib import Path
 
+from .args import OneLineParser
+
 
 def _dynamics(args):
     from ..studies import dynamics
 
     return dynamics.run(args.output_dir, duration_s=args.duration, rate_hz=args.rate, plot=not args.no_plot)
+
+
+def _table4(args):
+    from ..studies import table4
+
+    return table4.run(args.output_dir, duration_s=args.duration, rate_hz=args.rate, gains_dir=args.gains,
+                      plot=not args.no_plot)
+
+
+def _tracking(args):
+    from ..studies import tracking
+
+    return tracking.run(args.output_dir, rate_hz=args.rate, omx_rate_hz=args.omx_rate, move_s=args.move_duration,
+                        plot=not args.no_plot)
 
 
 def _pelican(args):
@@ -34,13 +50,16 @@ def _robustness(args):
 
 STUDIES = {
     "dynamics": (_dynamics, "seed 000 Fig. 3: Euler–Lagrange model vs Pinocchio RNEA along a 4-5-6-7 move"),
+    "table4": (_table4, "seed 000 Tables III/IV, Figs. 4-8: the five Table III gain sets on the pi/4 step"),
     "pelican": (_pelican, "seed 001 §5: eq. 23 bounds, k_g, gains (37)/(38) through the DC motors (Figs. 1-2)"),
     "robustness": (_robustness, "seed 001 Prop. 2: final errors with 10 % errors in g(q_d), K_m, R vs eq. 28"),
+    "tracking": (_tracking, "seed 002 §4, Figs. 1-3: PD, PD+feedforward, modified PD+feedforward tracking a line "
+                            "(and the OM-X along seed 000's 4-5-6-7 move)"),
 }
 
 # study -> (default duration s, default rate Hz) of its --duration / --rate
-TIMING = {"dynamics": (2.0, 1000.0), "pelican": (5.0, 1000.0), "robustness": (20.0, 1000.0)}
-JSON_STUDIES = frozenset({"pelican", "robustness"})
+TIMING = {"dynamics": (2.0, 1000.0), "table4": (1.0, 4000.0), "pelican": (5.0, 1000.0), "robustness": (20.0, 1000.0)}
+JSON_STUDIES = frozenset({"table4", "pelican", "robustness", "tracking"})
 
 
 def _positive(text):
@@ -50,11 +69,25 @@ def _positive(text):
     return value
 
 
+def _extra_arguments(name, p) -> None:
+    """Options only one study has."""
+    if name == "table4":
+        p.add_argument("--gains", type=Path, metavar="DIR",
+                       help="add the tuner's tuned_<criterion>.yaml found in DIR as more rows (e.g. config/gains)")
+    elif name == "tracking":
+        p.add_argument("--rate", type=_positive, default=1000.0,
+                       help="control rate of seed 002's robot, Hz (not given by the paper; default 1000)")
+        p.add_argument("--omx-rate", type=_positive, default=4000.0, help="control rate of the OM-X runs, Hz "
+                       "(default 4000: the Table III gains need > 2 kHz, DESIGN §6)")
+        p.add_argument("--move-duration", type=_positive, default=2.0,
+                       help="duration of the OM-X's 4-5-6-7 move, s (default 2)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="omx_study", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="omx_study", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="study", required=True, metavar="NAME")
     for name, (_, help_text) in STUDIES.items():
-        p = sub.add_parser(name, help=help_text, description=help_text)
+        p = sub.add_parser(name, help=help_text.replace("%", "%%"), description=help_text)   # help is %-formatted
         p.add_argument("--output-dir", type=Path, default=Path("out") / name, help="where plots and data go")
         p.add_argument("--no-plot", action="store_true", help="skip the PNG plots")
         if name in TIMING:
@@ -63,6 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
                            help=f"{'move' if name == 'dynamics' else 'simulated'} duration, s (default {duration:g})")
             p.add_argument("--rate", type=_positive, default=rate,
                            help=f"{'sample' if name == 'dynamics' else 'control'} rate, Hz (default {rate:g})")
+        _extra_arguments(name, p)
         if name in JSON_STUDIES:
             p.add_argument("--json", action="store_true",
                            help="print the results and checks as JSON on stdout instead of the table")

@@ -108,6 +108,14 @@ def load_motors(servo_params) -> Motors:
                   full(d.inductance_h), full(d.back_emf_v_s_per_rad))
 
 
+def load_pelican():
+    """(robot, servo params, Motors) of both Pelican studies: config/robots/pelican and config/servos/pelican_motors."""
+    from omx_sim_driver.servo import load_servo_params
+
+    params = load_servo_params(MOTORS)
+    return load_robot(ROBOT), params, load_motors(params)
+
+
 @dataclass(frozen=True)
 class Estimate:
     """What the controller believes (Proposition 2): g_e = gravity_scale·g, K_me, R_e = R_ae + r_ae."""
@@ -277,11 +285,7 @@ def _pyplot():
 def run_pelican(output_dir: Path, duration_s: float = 5.0, rate_hz: float = 1000.0, substeps: int = 4,
                 plot: bool = True) -> StudyResult:
     """Seed 001 §5: bounds (23) and k_g (4) from the model; (37) and (38) through the DC motors (Figs. 1–2)."""
-    from omx_sim_driver.servo import load_servo_params
-
-    robot = load_robot(ROBOT)
-    params = load_servo_params(MOTORS)
-    motors = load_motors(params)
+    robot, params, motors = load_pelican()
     bounds = gravity_bounds(robot)
 
     sets = [GAINS_37, GAINS_38]
@@ -440,11 +444,7 @@ def robustness_cases(motors: Motors) -> list[RobustCase]:
 def run_robustness(output_dir: Path, duration_s: float = 20.0, rate_hz: float = 1000.0, substeps: int = 2,
                    plot: bool = True) -> StudyResult:
     """Seed 001 Proposition 2: simulated final errors against the solutions of eq. (28)."""
-    from omx_sim_driver.servo import load_servo_params
-
-    robot = load_robot(ROBOT)
-    params = load_servo_params(MOTORS)
-    motors = load_motors(params)
+    robot, params, motors = load_pelican()
     bounds = gravity_bounds(robot).proportional
     cases = robustness_cases(motors)
     kp_v = [c.kp_nm * motors.resistance_ohm / motors.torque_constant for c in cases]   # K̄p = R K_m⁻¹ K_p

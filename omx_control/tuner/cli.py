@@ -287,15 +287,14 @@ def _run(args) -> int:
 def _findings(runs, task) -> str:
     """Seed 000's qualitative findings, per criterion: max overshoot over the joints (% of the step, in the
     step's direction), the slowest joint's 2 % settling time, tuned and Table III."""
-    from omx_control import metrics
+    from . import report
     t = runs[0]["t"]
     lines = ["step figures (max over joints): overshoot %, 2 % settling s — tuned | Table III"]
     for run in runs:
         cells = []
         for key in ("q_tuned", "q_paper"):
-            fig = metrics.step_response(t, run[key], task.goal, q_initial=np.asarray(task.q0, float))
-            settle = np.nanmax(fig["settling_time"]) if np.any(np.isfinite(fig["settling_time"])) else np.nan
-            cells.append(f"{np.nanmax(fig['overshoot_pct']):6.2f} %  {settle:6.3f} s")
+            overshoot, settle = report.step_summary(t, run[key], task.goal, task.q0)
+            cells.append(f"{overshoot:6.2f} %  {settle:6.3f} s")
         lines.append(f"  {run['criterion']:<5} {cells[0]}  |  {cells[1]}")
     return "\n".join(lines)
 

@@ -156,6 +156,16 @@ def comparison_table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def step_summary(t, q, goal, q0) -> tuple[float, float]:
+    """Seed 000's qualitative step figures of one response q (N+1, n): the largest overshoot over the joints (% of
+    the step, in its direction) and the slowest joint's 2 % settling time (s; nan when no joint settles), by
+    `omx_control.metrics.step_response`. `omx_tuner --all` and `omx_study table4` compare the gain sets by them."""
+    from omx_control import metrics
+    fig = metrics.step_response(t, q, goal, q_initial=np.asarray(q0, float))
+    settle = np.nanmax(fig["settling_time"]) if np.any(np.isfinite(fig["settling_time"])) else np.nan
+    return float(np.nanmax(fig["overshoot_pct"])), float(settle)
+
+
 def plot_responses(path, t, runs: list[dict], torque_limit: float) -> None:
     """Seed 000 Figs. 4-8 style: per criterion, the joint angles (tuned solid, Table III dashed) and the
     control inputs. runs: dicts with criterion, q_tuned, u_tuned, q_paper, u_paper ((N+1, n) arrays), goal."""
