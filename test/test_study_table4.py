@@ -133,7 +133,7 @@ def test_omx_study_table4_bad_gains_dir_exits_2_with_one_line(tmp_path, capsys):
         main(["table4", "--rate", "-4000"])
     assert exit_info.value.code == 2
     err = capsys.readouterr().err.strip()
-    assert err == "omx_study table4: error: argument --rate: expected a number > 0, got -4000"       # one line
+    assert err == "omx_study: error: argument --rate: expected a number > 0, got -4000"       # one line
 
 
 def test_undershoot_is_the_excursion_against_the_steps_direction():
