@@ -22,6 +22,7 @@ def tree(folder):
 
 
 ROS = ["ros-jazzy-rclpy[fastrtps]==7.1.6", "ros-jazzy-common-interfaces"]
+CLUSTER = ["distributed>=2024.1"]          # omx_tuner --cluster (Dask)
 CORE = ["numpy>=1.26", "scipy>=1.11", "numba>=0.60", "pyyaml>=6", "matplotlib>=3.8",
         "pin>=3", "rosbags>=0.10", "mcap>=1.1", "pymoo>=0.6.1"]
 
@@ -37,7 +38,8 @@ setup(
     ],
     python_requires=">=3.10",
     install_requires=CORE,
-    extras_require={"ros": ROS, "test": ROS + ["pytest>=7", "colcon-common-extensions>=0.3"]},
+    extras_require={"ros": ROS, "cluster": CLUSTER,
+                    "test": ROS + CLUSTER + ["pytest>=7", "colcon-common-extensions>=0.3"]},
     zip_safe=True,
     maintainer="omx_control developers",
     maintainer_email="omx_control@example.com",

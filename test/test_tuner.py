@@ -120,6 +120,45 @@ def test_fast_engine_matches_the_plant_engine_with_a_payload_mismatch():
 
 
 # ---------------------------------------------------------------------------------------------------- GA
+def test_cluster_of_two_worker_processes_gives_the_local_runs_gains_and_cost():
+    """Issue 8 scale-out (`--cluster local:2`, tuner/cluster.py): the population's rollouts on a Dask LocalCluster
+    of 2 worker processes (one thread each) give the local run's costs bit for bit, so the same seed gives the same
+    gains, cost and history; the early abort runs on the workers too. The cost function's evaluations agree on
+    a 40-arm population to the bit, with and without abort thresholds."""
+    pytest.importorskip("distributed", reason="the cluster extra: pip install '.[cluster]'")
+    from dataclasses import replace
+    from omx_control.tuner.cluster import ClusterEvaluator
+    from omx_control.tuner.rollout import make_evaluator
+    settings = ga.TuningSettings(criterion="itae", population=16, generations=4, seed=7)
+    task = StepTask(duration_s=0.3)
+    local = ga.tune(task, settings)
+    remote = ga.tune(task, replace(settings, cluster="local:2"))
+    assert remote.cost == local.cost and remote.history == local.history
+    assert np.array_equal(remote.kp, local.kp) and np.array_equal(remote.kd, local.kd)
+    assert remote.evaluations == local.evaluations and remote.aborted == local.aborted
+    rng = np.random.default_rng(1)
+    kp, kd = rng.uniform(5, 40, (40, 4)), rng.uniform(0.1, 2.5, (40, 4))
+    on_cluster, here = ClusterEvaluator(task, "local:2"), make_evaluator(task)
+    assert on_cluster.slots == 2
+    for above in (None, np.full(40, 0.02)):
+        a = on_cluster(kp, kd, abort_index="ITAE", abort_above=above).indices
+        b = here(kp, kd, abort_index="ITAE", abort_above=above).indices if above is not None else here(kp, kd).indices
+        for name in ("IAE", "ISE", "ITAE", "ITSE", "L", "J0"):
+            assert np.array_equal(a[name], b[name]), name
+    assert np.any(a["aborted"])
+
+
+def test_cluster_address_errors_are_one_line_exit_2():
+    """`omx_tuner --cluster` with a bad local:N or an address nobody listens on: one line, exit 2."""
+    pytest.importorskip("distributed")
+    for address, words in (("local:x", "expected local:N"), ("tcp://127.0.0.1:9", "cannot reach the scheduler")):
+        out = subprocess.run([sys.executable, "-m", "omx_control.tuner.cli", "--criterion", "ise", "--population",
+                              "4", "--generations", "1", "--quiet", "--cluster", address, "--output",
+                              "/tmp/never_written.yaml"], capture_output=True, text=True, timeout=120)
+        lines = [l for l in out.stderr.splitlines() if l.strip()]
+        assert out.returncode == 2 and len(lines) == 1 and words in lines[0], out.stderr
+
+
 def test_ga_same_seed_gives_the_same_gains_and_cost_and_early_abort_changes_nothing():
     """Issue 8: same seed → same gains and cost; the early abort (offspring that cannot survive) is exact."""
     settings = ga.TuningSettings(criterion="itae", population=16, generations=5, seed=7)

@@ -98,6 +98,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fast engine's integrator, one step per control period (default verlet: one model "
                         "evaluation per period; heun: two)")
     p.add_argument("--threads", type=_count(1), default=None, help="numba threads (default: all cores)")
+    p.add_argument("--cluster", metavar="ADDRESS", default=None,
+                   help="roll the population out on a Dask distributed cluster: a scheduler address "
+                        "(tcp://host:8786) or local:N (N worker processes here); same gains as a local run "
+                        "for the same seed; needs pip install '.[cluster]'")
     p.add_argument("--no-stability-check", action="store_true",
                    help="do not refuse gain sets that fail the controller's sample-rate check at --rate")
     p.add_argument("--output", type=Path, help="gain YAML (default tuned_<criterion>.yaml); sidecar FILE.json")
@@ -150,10 +154,14 @@ def evaluate_gains(cost_fn, kp, kd, record=False):
 def run_one(task, settings, output: Path, quiet: bool, record: bool = False):
     """Tune one criterion, write YAML + sidecar; returns (result, record dict, rollouts of tuned and paper)."""
     from . import ga, report
-    result = ga.tune(task, settings, progress=_progress(settings.criterion, quiet))
+    from .cluster import ClusterError
+    try:
+        result = ga.tune(task, settings, progress=_progress(settings.criterion, quiet))
+    except ClusterError as err:
+        raise UsageError(str(err)) from None
     # the YAML holds 7 significant digits: the figures reported are those of the gains as written
     result.kp, result.kd = (np.array([float(f"{v:.7g}") for v in g]) for g in (result.kp, result.kd))
-    cost_fn = ga.CostFunction(task, settings)
+    cost_fn = ga.CostFunction(task, replace(settings, cluster=None))     # a few recorded rollouts: here
     result.cost, scenarios, indices, tuned_run = evaluate_gains(cost_fn, result.kp, result.kd, record=record)
     indices["cost"] = result.cost
     paper = None
@@ -219,7 +227,7 @@ def _run(args) -> int:
                                  rho=args.rho, bounds_kp=tuple(args.bounds_kp), bounds_kd=tuple(args.bounds_kd),
                                  algorithm=args.algorithm, payloads=tuple(args.payload),
                                  integrator=args.integrator, threads=args.threads,
-                                 stability_constraint=not args.no_stability_check)
+                                 stability_constraint=not args.no_stability_check, cluster=args.cluster)
     try:
         ga.check_settings(replace(settings, criterion=args.criterion or "ise"))
     except ValueError as err:

@@ -65,6 +65,7 @@ class TuningSettings:
     threads: int | None = None
     early_abort: bool = True
     stability_constraint: bool = True
+    cluster: str | None = None      # Dask scheduler address or local:N (tuner/cluster.py); None: this process
 
 
 def check_settings(s: TuningSettings) -> None:
@@ -101,8 +102,13 @@ class CostFunction:
         from dataclasses import replace
         self.settings = settings
         self.tasks = [replace(task, payload_kg=float(p)) for p in settings.payloads]
-        self.evaluators = [make_evaluator(t, settings.engine, settings.threads, settings.integrator)
-                           for t in self.tasks]
+        if settings.cluster:
+            from .cluster import ClusterEvaluator
+            self.evaluators = [ClusterEvaluator(t, settings.cluster, settings.engine, settings.integrator)
+                               for t in self.tasks]
+        else:
+            self.evaluators = [make_evaluator(t, settings.engine, settings.threads, settings.integrator)
+                               for t in self.tasks]
         self.rollouts = 0
         self.aborted = 0
         self.unstable = 0
@@ -112,13 +118,21 @@ class CostFunction:
             self.check = SampledLoopCheck(task)
         self.last_scenarios = None
 
+    def close(self) -> None:
+        """Let go of the cluster (client; a local:N cluster's workers), if any."""
+        for ev in self.evaluators:
+            if hasattr(ev, "close"):
+                ev.close()
+
     def evaluate(self, kp, kd, record=False, above=None):
         """(cost (P,), per-scenario costs (S, P), per-scenario Rollouts list). `above`: cost threshold beyond
         which a rollout may stop early (its cost is then a partial value, still above the threshold)."""
+        from .cluster import ClusterEvaluator
         from .rollout import FastRollout
         crit = CRITERIA[self.settings.criterion]
         results = [ev(kp, kd, record=record, abort_index=crit, abort_above=above)
-                   if isinstance(ev, FastRollout) and above is not None else ev(kp, kd, record=record)
+                   if isinstance(ev, (FastRollout, ClusterEvaluator)) and above is not None
+                   else ev(kp, kd, record=record)
                    for ev in self.evaluators]
         self.rollouts += len(np.atleast_2d(kp)) * len(results)
         per = np.array([cost_of(r.indices, self.settings.criterion, self.settings.rho) for r in results])
@@ -227,6 +241,22 @@ def tune(task: StepTask, settings: TuningSettings, progress=None, stop=None) -> 
     start = time.perf_counter()
     best_x, best_f, done, history, interrupted = None, math.inf, 0, [], False
     try:
+        best_x, best_f, done, history, interrupted = _generations(algorithm, settings, state, cost_fn, progress,
+                                                                  stop, start)
+    finally:
+        cost_fn.close()
+    if best_x is None:
+        raise KeyboardInterrupt("interrupted before the first generation finished")
+    gains = _to_gains(np.clip(best_x, lo, hi))
+    return TuningResult(settings, gains[:n], gains[n:], best_f, done, cost_fn.rollouts,
+                        time.perf_counter() - start, interrupted, history, cost_fn.aborted,
+                        cost_fn.unstable)
+
+
+def _generations(algorithm, settings, state, cost_fn, progress, stop, start):
+    """The GA's generation loop: (best x, best cost, generations done, best-cost history, interrupted)."""
+    best_x, best_f, done, history, interrupted = None, math.inf, 0, [], False
+    try:
         while algorithm.has_next():
             if settings.algorithm == "ga" and settings.early_abort and algorithm.pop is not None:
                 state["above"] = float(np.max(algorithm.pop.get("F")[:, 0]))
@@ -245,9 +275,4 @@ def tune(task: StepTask, settings: TuningSettings, progress=None, stop=None) -> 
                 break
     except KeyboardInterrupt:
         interrupted = True
-    if best_x is None:
-        raise KeyboardInterrupt("interrupted before the first generation finished")
-    gains = _to_gains(np.clip(best_x, lo, hi))
-    return TuningResult(settings, gains[:n], gains[n:], best_f, done, cost_fn.rollouts,
-                        time.perf_counter() - start, interrupted, history, cost_fn.aborted,
-                        cost_fn.unstable)
+    return best_x, best_f, done, history, interrupted
