@@ -8,6 +8,7 @@ AnyReader and the ``mcap`` reader with CRC validation.
 import errno
 import json
 import os
+import shutil
 import signal
 import sys
 import time
@@ -465,3 +466,62 @@ def test_bulk_joint_state_decoder_equals_rosbags_message_by_message():
         want = np.array([truth[int(key)][n] for n in names])        # (4 joints, 3 fields)
         got = np.stack([cols.position[row], cols.velocity[row], cols.effort[row]], axis=1)
         assert np.array_equal(got, want, equal_nan=True), key
+
+
+def _rechunk(source: Path, target: Path, compression: str) -> None:
+    """A copy of a bag whose MCAP chunks are compressed (as `ros2 bag record --storage-preset-profile zstd_fast`
+    writes them), by the mcap package's writer; metadata.yaml kept."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+    target.mkdir()
+    shutil.copy(source / "metadata.yaml", target / "metadata.yaml")
+    (mcap_file,) = source.glob("*.mcap")
+    with open(mcap_file, "rb") as src, open(target / mcap_file.name, "wb") as dst:
+        writer = Writer(dst, compression=getattr(CompressionType, compression.upper()), chunk_size=64 * 1024)
+        writer.start(profile="ros2", library="omx_control test")
+        schemas, channels = {}, {}
+        for schema, channel, message in make_reader(src).iter_messages():
+            if schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
+                                                               schemas[schema.id], channel.metadata)
+            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time,
+                               message.sequence)
+        writer.finish()
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd", "lz4"])
+def test_fast_mcap_reader_gives_the_rosbags_readers_analysis(tmp_path, monkeypatch, compression):
+    """omx_analyze's one-pass MCAP reader (bags/mcap_scan.py: compiled record scan, the messages left in the file's
+    buffer) gives exactly the analysis of rosbags' reader on the same bag — a recorder-style bag (uncompressed
+    chunks) and copies with zstd and lz4 chunks — and really runs on them (not the fallback)."""
+    from omx_control.bags import mcap_scan
+    arrays = synthetic_arrays(3.0, 1.0)
+    bag = tmp_path / "bag"
+    writer = BagWriter(bag)
+    for topic in ("/joint_states", "/reference", "/goal_current"):
+        writer.add_topic(topic, "sensor_msgs/msg/JointState")
+    from omx_control.nodes.wire import JointStateWire
+    wire = JointStateWire(["joint1", "joint2", "joint3", "joint4"])
+    for k, stamp in enumerate(arrays["stamps_ns"]):
+        sec, nanosec = divmod(int(stamp), 1_000_000_000)
+        writer.write("/joint_states", wire.encode(sec, nanosec, arrays["q"][k], arrays["dq"][k], arrays["effort"][k]),
+                     int(stamp) + 100_000)
+        writer.write("/goal_current", wire.encode(sec, nanosec, arrays["u"][k], arrays["u"][k], arrays["u"][k]),
+                     int(stamp) + 200_000)
+        writer.write("/reference", wire.encode(sec, nanosec, arrays["qd"][k], arrays["dqd"][k], arrays["u"][k]),
+                     int(stamp) + 300_000)
+    writer.close()
+    if compression != "none":
+        _rechunk(bag, tmp_path / compression, compression)
+        bag = tmp_path / compression
+    fast = mcap_scan.read_topics(bag, ["/joint_states", "/reference"])
+    assert fast is not None and len(fast["/joint_states"]) == len(fast["/reference"]) == arrays["stamps_ns"].size
+    assert np.array_equal(np.sort(fast["/reference"].log), arrays["stamps_ns"] + 300_000)
+    got = analyze.analyse(bag)
+    monkeypatch.setattr(mcap_scan, "read_topics", lambda *args: None)
+    want = analyze.analyse(bag)
+    assert json.dumps(got, sort_keys=True, default=str) == json.dumps(want, sort_keys=True, default=str)
+    assert len(got["segments"]) == 1
+    assert_matches(got["segments"][0], *expected_indices(arrays, got["segments"][0]["t0"], got["segments"][0]["tf"]))

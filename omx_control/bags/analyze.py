@@ -35,6 +35,7 @@ from typing import Optional
 import numpy as np
 
 from omx_control import metrics
+from omx_control.bags import mcap_scan
 from omx_control.cli.args import OneLineParser
 
 PROGRAM = "omx_analyze"
@@ -124,38 +125,41 @@ def _fields_of(names, sample_names, arrays, n):
     return out
 
 
-def decode_joint_states(raws, deserialize) -> JointColumns:
-    """[(bag time ns, CDR bytes)] of one JointState topic -> JointColumns.
+def decode_joint_states(messages, deserialize) -> JointColumns:
+    """The messages of one JointState topic (`mcap_scan.Messages`, or a list [(bag time ns, CDR bytes)]) ->
+    JointColumns.
 
     A recorded loop sends the same names, frame_id and field sizes in every message, so its messages have one
     length and differ only in the stamp and the float64 values: those are read for all of them at once as numpy
-    views (~0.1 µs a message) once every other byte, padding included, is checked equal to the first message's.
-    Any other message is parsed alone (omx_control.nodes.wire), or by `deserialize(bytes)` (rosbags) when it is
-    in another representation. (rosbags' deserializer alone: ~10-40 µs a message here.)"""
+    views once every other byte, padding included, is checked equal to the first message's (`mcap_scan.gather`
+    lays them out as an (N, L) block). Any other message is parsed alone (omx_control.nodes.wire), or by
+    `deserialize(bytes)` (rosbags) when it is in another representation. (rosbags' deserializer alone: ~10-40 µs
+    a message here.)"""
     from omx_control.nodes.wire import FIELDS, WireError, parse
 
-    count = len(raws)
-    log = np.fromiter((r[0] for r in raws), dtype=np.int64, count=count)
+    if not isinstance(messages, mcap_scan.Messages):
+        messages = mcap_scan.Messages.from_list(messages)
+    count = len(messages)
+    log = messages.log
     stamp = np.empty(count, dtype=np.int64)
+    data0 = messages.raw(0) if count else b""
     try:
-        first = parse(raws[0][1]) if count else None
+        first = parse(data0) if count else None       # its arrays are views of data0: their offsets in it
     except WireError:
         first = None
     if first is None and count:
-        msg = deserialize(raws[0][1])
-        names = list(msg.name)
+        names = list(deserialize(data0).name)
     else:
         names = list(first.name) if first is not None else []
     n = len(names)
     columns = {f: np.full((count, n), np.nan) for f in FIELDS}
     done = np.zeros(count, dtype=bool)
     if first is not None:
-        data0 = raws[0][1]
         size = len(data0)
         base = _address(np.frombuffer(data0, np.uint8))
-        lengths = np.fromiter((len(r[1]) for r in raws), dtype=np.int64, count=count)
-        rows = np.flatnonzero(lengths == size)
-        block = np.frombuffer(b"".join(raws[i][1] for i in rows), np.uint8).reshape(rows.size, size)
+        rows = np.flatnonzero(messages.length == size)
+        block = np.empty((rows.size, size), dtype=np.uint8)
+        mcap_scan.gather(messages.buffer, messages.offset, rows, size, block)
         fixed = np.ones(size, dtype=bool)
         fixed[4:12] = False                                     # header.stamp: sec, nanosec
         spans = {}
@@ -165,7 +169,7 @@ def decode_joint_states(raws, deserialize) -> JointColumns:
                 offset = _address(values) - base
                 spans[f] = (offset, values.size)
                 fixed[offset:offset + 8 * values.size] = False
-        same = (block[:, fixed] == block[0, fixed]).all(axis=1)
+        same = mcap_scan.like_first(block, fixed)
         rows, block = rows[same], block[same]
         seconds = np.ascontiguousarray(block[:, 4:8]).view("<i4")[:, 0].astype(np.int64)
         nanos = np.ascontiguousarray(block[:, 8:12]).view("<u4")[:, 0].astype(np.int64)
@@ -175,7 +179,7 @@ def decode_joint_states(raws, deserialize) -> JointColumns:
                 columns[f][rows] = np.ascontiguousarray(block[:, offset:offset + 8 * n]).view("<f8")
         done[rows] = True
     for i in np.flatnonzero(~done):
-        data = raws[i][1]
+        data = messages.raw(i)
         try:
             s = parse(data)
             sample_names, arrays, stamp_ns = s.name, (s.position, s.velocity, s.effort), s.stamp_ns
@@ -220,13 +224,20 @@ def load_bag(path) -> BagData:
                 if by_name[n].msgtype != "sensor_msgs/msg/JointState":
                     raise AnalysisError(f"{path}: {by_name[n].topic} is {by_name[n].msgtype}, "
                                         "expected sensor_msgs/msg/JointState")
-            states = _read_joint_states(reader, by_name["joint_states"])
-            refs = _read_joint_states(reader, by_name["reference"])
+            wanted = [by_name[n].topic for n in (*NEEDED, *COMMAND_TOPICS) if n in by_name]
+            fast = mcap_scan.read_topics(path, wanted)       # one pass over the MCAP chunks; None: use rosbags
+            if fast is None:
+                states = _read_joint_states(reader, by_name["joint_states"])
+                refs = _read_joint_states(reader, by_name["reference"])
+            else:
+                states, refs = (decode_joint_states(fast[by_name[n].topic], lambda raw, c=by_name[n]:
+                                                    reader.deserialize(raw, c.msgtype)) for n in NEEDED)
             commands = []
             for name in COMMAND_TOPICS:
                 if name in by_name:
-                    commands += [(log_ns, name) for _, log_ns, _ in
-                                 reader.messages(connections=[by_name[name]])]
+                    logs = (fast[by_name[name].topic].log.tolist() if fast is not None else
+                            [log_ns for _, log_ns, _ in reader.messages(connections=[by_name[name]])])
+                    commands += [(log_ns, name) for log_ns in logs]
             counts = {c.topic: c.msgcount for c in reader.connections}
     except AnalysisError:
         raise
@@ -307,14 +318,16 @@ def analyse_segment(data: BagData, segment: Segment, torque_limit: float) -> dic
     if np.count_nonzero(keep) < 3:
         raise AnalysisError(f"segment {segment.t0:g}:{segment.tf:g} s holds {np.count_nonzero(keep)} samples "
                             f"(the bag's samples span 0:{t[-1]:g} s)")
-    t0, tf = float(t[keep][0]), float(t[keep][-1])
-    e = data.qd - data.q
-    de = data.dqd - data.dq
-    indices = metrics.performance_indices(t, e, de=de, t0=t0, tf=tf)
-    last = np.flatnonzero(keep)[-1]
-    first = np.flatnonzero(keep)[0]
-    response = metrics.step_response(t, data.q, data.qd[last], q_initial=data.q[first], t0=t0, tf=tf)
-    torque = metrics.torque_usage(t, data.u, torque_limit, t0=t0, tf=tf)
+    inside = np.flatnonzero(keep)
+    first, last = int(inside[0]), int(inside[-1])
+    t0, tf = float(t[first]), float(t[last])
+    # the segment and two samples either side: the finite differences of the window's samples (ë from ė, and ė
+    # from e where it is not measured) are those of the whole record, to the bit, at a segment's cost
+    span = slice(max(first - 2, 0), min(last + 3, t.size))
+    ts, q, qd, u = t[span], data.q[span], data.qd[span], data.u[span]
+    indices = metrics.performance_indices(ts, qd - q, de=data.dqd[span] - data.dq[span], t0=t0, tf=tf)
+    response = metrics.step_response(ts, q, data.qd[last], q_initial=data.q[first], t0=t0, tf=tf)
+    torque = metrics.torque_usage(ts, u, torque_limit, t0=t0, tf=tf)
     per_joint = {**response, **torque}
     return {
         "t0": t0, "tf": tf, "source": segment.source, "samples": int(np.count_nonzero(keep)),

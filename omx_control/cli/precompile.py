@@ -48,6 +48,9 @@ def precompile(verbose: bool = True) -> float:
         rollout = FastRollout(task, integrator=integrator)
         rollout(*gains, record=True)
         rollout(*gains, abort_index="ISE", abort_above=np.zeros(2))
+    # omx_analyze's MCAP record scanner and bulk decoder (omx_control.bags.mcap_scan)
+    from ..bags import mcap_scan
+    mcap_scan.warm_up()
     elapsed = time.perf_counter() - start
     if verbose:
         print(f"omx_control: numba kernels ready ({elapsed:.1f} s)", file=sys.stderr)
