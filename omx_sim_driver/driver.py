@@ -14,6 +14,11 @@
   integrated at once (`integrate_ahead`), so the tick at the next sample time only publishes (`tick`) and the
   plant's cost stays off the state -> command -> state path; `AnswerLatency` keeps how long after its sample
   time each published state was answered. Any other valid command is held from the next period on;
+- forward commands (the node's `interface: ros2_control`, issue 13): a std_msgs/Float64MultiArray of N·m in the
+  joints' order has no stamp; `forward_command` validates it and keeps it as the newest, and `write_pending` writes
+  it to the Goal Current registers at the next sample time, after that sample's state went out — ros2_control's
+  controller manager (read, update: joint_state_broadcaster publishes, the forward controller takes the newest
+  message, write), so a command acts one period after the state it answered, as on the real arm;
 - counters and per-servo registers for the diagnostics.
 Times are int nanoseconds (ROS stamps), SI units everywhere else.
 """
@@ -249,6 +254,7 @@ class DriverCore:
         self.skipped_periods = 0                 # realtime: missed periods not simulated (after stalls)
         self.ahead = False                       # realtime: the period after it is already integrated
         self.accepted = 0
+        self._pending = None                     # forward commands: the newest, as goal currents (A), not yet written
         self._torque_off_noticed = False    # the torque-off notice went with a command since the last disable
         self.timeouts = 0
         self.rejections: Counter = Counter()
@@ -320,15 +326,44 @@ class DriverCore:
         if self.lockstep and stamp_ns != self.stamp_ns:
             return self._reject(STALE, f"goal_{kind} stamped {stamp_ns * 1e-9:.6f} s, the state waiting for an "
                                        f"answer is {self.stamp_ns * 1e-9:.6f} s")
-        current = value if kind == "current" else value / self.k_t
-        accepted = self.plant.write_goal_current(current)
-        self.have_command = True
         if self.lockstep:
             outcome = CommandOutcome(answers=True)
         else:
             k, rest = divmod(stamp_ns - self.start_ns, self.period_ns)
             sample = int(k) if rest == 0 and 0 <= k <= self.published_step else None
             outcome = CommandOutcome(answers=sample == self.published_step and not self.ahead, sample=sample)
+        self._write(kind, value if kind == "current" else value / self.k_t, outcome)
+        return outcome
+
+    def forward_command(self, values) -> CommandOutcome:
+        """A forward command (N·m, one value per joint in `joints` order; ros2_control's effort group controller):
+        validated now (length, NaN/inf, absurd magnitude), kept as the newest until `write_pending`. It has no
+        stamp, so it is taken to answer the newest published sample (lockstep: the waiting state), which `sample`
+        names for the answer-latency figures (realtime)."""
+        try:
+            value = self.order.order(self.joints, values, field="commands.data", limit=self._effort_bound)
+        except JointInputError as err:
+            return self._reject(err.reason, str(err))
+        self._pending = value / self.k_t
+        if self.lockstep:
+            return CommandOutcome(answers=True)
+        return CommandOutcome(sample=self.published_step)
+
+    def write_pending(self) -> CommandOutcome | None:
+        """The controller manager's write at a sample time: the newest forward command since the last write ->
+        Goal Current registers (None when none came: the registers keep the last one, as the forward controller
+        keeps its last command)."""
+        if self._pending is None:
+            return None
+        current, self._pending = self._pending, None
+        outcome = CommandOutcome()
+        self._write("effort", current, outcome)
+        return outcome
+
+    def _write(self, kind: str, current, outcome: CommandOutcome) -> None:
+        """Valid goal currents (A) -> the registers; refusals (bus watchdog) and the torque-off notice on `outcome`."""
+        accepted = self.plant.write_goal_current(current)
+        self.have_command = True
         if not accepted.all():
             bad = [self.joints[i] for i in np.flatnonzero(~accepted)]
             self.rejections[REFUSED] += 1
@@ -341,11 +376,11 @@ class DriverCore:
             self._torque_off_noticed = True
             outcome.notice = (f"goal_{kind} received while the torque is off on "
                               f"{[self.joints[i] for i in np.flatnonzero(off)]}: no output until ~/torque_enable true")
-        return outcome
 
     def unreadable(self, kind: str, detail: str) -> CommandOutcome:
-        """A goal_current / goal_effort message whose bytes nothing could read (counted, rejected)."""
-        return self._reject(UNREADABLE, f"goal_{kind}: {detail}")
+        """A goal_current / goal_effort (kind current / effort) or forward command (any other kind: the topic)
+        message whose bytes nothing could read (counted, rejected)."""
+        return self._reject(UNREADABLE, f"{'goal_' + kind if kind in ('current', 'effort') else kind}: {detail}")
 
     def _reject(self, reason: str, detail: str) -> CommandOutcome:
         self.rejections[reason] += 1

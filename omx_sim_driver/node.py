@@ -12,6 +12,21 @@ the GIL at 1 kHz.) Diagnostics report how long after its sample time each state 
 (`answer_latency_*`, measured at the command callback's entry, monotonic clock).
 Services: `~/reboot` (std_srvs/Trigger), `~/torque_enable` (std_srvs/SetBool), `~/reset_statistics`
 (std_srvs/Trigger: realtime timing and answer-latency figures count from now on).
+
+`interface: ros2_control` (issue 13) stands in for ROBOTIS' Jazzy stack (open_manipulator_bringup omx.launch.py:
+ros2_control_node with the DYNAMIXEL hardware interface, joint_state_broadcaster, here an effort group controller):
+commands are std_msgs/Float64MultiArray, N·m in `joints` order, on `command_topic` (default
+/effort_controller/commands); `joint_states` carry `state_joints` in that order (default joint1..joint4,
+gripper_left_joint: the joints of ROBOTIS' omx.ros2_control.xacro in the order the broadcaster publishes them), the
+joints that are not the arm's (the gripper) at position, velocity and effort 0; the default `rate` is 100 Hz
+(`update_rate` of ROBOTIS' config/omx/hardware_controller_manager.yaml). Timing as the controller manager's loop:
+at each sample time the state goes out, then the newest command received since the previous sample time is written
+(DriverCore.write_pending) and the period after it is integrated at once, so a command acts one period after the
+state it answered. A command has no stamp: it is counted as the answer to the newest published sample (answer
+latency = its arrival − that sample's time; a second command within the period is not a second answer); lockstep:
+each command answers the waiting state (so a controller that answers the first state twice, once as republished
+while nothing answered it, advances the loop twice: at start-up only). Unlike the real hardware interface, which writes the forward controller's
+last command every cycle, only new commands are written, so a stopped controller trips the simulated bus watchdog.
 """
 from __future__ import annotations
 
@@ -23,17 +38,29 @@ import time
 from omx_control.nodes import runtime  # noqa: I001  (first: start-up signal cover)
 from omx_control.nodes.runtime import (COMMAND_QOS, NEWEST_QOS, SENSOR_QOS, JointStatePublisher, Sample,
                                        ThrottledWarnings, declare, subscribe_joint_states)
-from omx_control.nodes.wire import FIELDS
+from omx_control.nodes.wire import FIELDS, Float64ArrayWire, WireError
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
+
+import numpy as np
 
 from .driver import (CATCH_UP_BUDGET_S, MODES, XM430_CURRENT_LIMIT_A, AnswerLatency, DriverConfig, DriverCore,
                      PeriodScheduler)
-from .servo import MOTOR_MODELS
+from .servo import MOTOR_MODELS, ConfigError
+
+INTERFACES = ("dynamixel", "ros2_control")
+#: ROBOTIS-GIT/open_manipulator (jazzy): open_manipulator_bringup/config/omx/hardware_controller_manager.yaml,
+#: `update_rate: 100  # Hz` (the older config/om_x/ file had 1000)
+ROS2_CONTROL_RATE_HZ = 100.0
+ROS2_CONTROL_COMMAND_TOPIC = "/effort_controller/commands"
+#: open_manipulator_description/ros2_control/omx.ros2_control.xacro declares joint1..joint4 and gripper_left_joint
+#: (gripper_right_joint, its mimic, only with use_sim); joint_state_broadcaster publishes them in that order
+ROS2_CONTROL_STATE_JOINTS = ("joint1", "joint2", "joint3", "joint4", "gripper_left_joint")
 
 
 class DriverNode(Node):
@@ -47,12 +74,21 @@ class DriverNode(Node):
         self.core = DriverCore(self._declare_parameters(), start_ns=0)
         self.names = self.core.joints
         self.warnings = ThrottledWarnings(self, period=1.0)
-        self.state_pub = JointStatePublisher(self, "joint_states", self.names, FIELDS, SENSOR_QOS)   # CDR bytes
+        self.ros2_control = self.interface == "ros2_control"
+        state_names = self._state_layout() if self.ros2_control else self.names
+        self.state_pub = JointStatePublisher(self, "joint_states", state_names, FIELDS, SENSOR_QOS)   # CDR bytes
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.clock_pub = self.create_publisher(ClockMsg, "clock", SENSOR_QOS) if self.core.lockstep else None
         command_qos = COMMAND_QOS if self.core.lockstep else NEWEST_QOS    # see runtime.NEWEST_QOS
-        subscribe_joint_states(self, "goal_current", self.on_goal_current, command_qos, self.names, ("effort",))
-        subscribe_joint_states(self, "goal_effort", self.on_goal_effort, command_qos, self.names, ("effort",))
+        if self.ros2_control:
+            self.forward_wire = Float64ArrayWire(len(self.names))
+            if self.forward_wire.verify() is not None:
+                self.forward_wire = None     # another data representation: rclpy's reader
+            self.command_sub = self.create_subscription(Float64MultiArray, self.command_topic, self.on_forward,
+                                                        command_qos, raw=True)
+        else:
+            subscribe_joint_states(self, "goal_current", self.on_goal_current, command_qos, self.names, ("effort",))
+            subscribe_joint_states(self, "goal_effort", self.on_goal_effort, command_qos, self.names, ("effort",))
         self.create_service(Trigger, "~/reboot", self.on_reboot)
         self.create_service(SetBool, "~/torque_enable", self.on_torque_enable)
         self.create_service(Trigger, "~/reset_statistics", self.on_reset_statistics)
@@ -108,12 +144,26 @@ class DriverNode(Node):
                              read_only=True)
         robot = load_robot(robot_name)   # ConfigError names an unknown robot
         d = DriverConfig()
+        self.interface = declare(self, "interface", INTERFACES[0], "dynamixel: goal_current / goal_effort "
+                                 "JointStates in, joint_states of the arm's joints out | ros2_control: stand-in for "
+                                 "ROBOTIS' ros2_control stack (Float64MultiArray N·m on command_topic, joint_states "
+                                 "with the gripper joints, rate 100 Hz by default)", read_only=True)
+        if self.interface not in INTERFACES:
+            raise ConfigError(f"interface {self.interface!r}: expected {' | '.join(INTERFACES)}")
+        ros2_control = self.interface == "ros2_control"
+        self.command_topic = declare(self, "command_topic", ROS2_CONTROL_COMMAND_TOPIC, "interface ros2_control: "
+                                     "the effort group controller's std_msgs/Float64MultiArray topic (N·m, `joints` "
+                                     "order)", read_only=True)
+        self.state_joints = declare(self, "state_joints", list(ROS2_CONTROL_STATE_JOINTS), "interface ros2_control: "
+                                    "joint_states names in the joint_state_broadcaster's order, each of `joints` "
+                                    "once; the others (the gripper's) are reported at 0", read_only=True)
         cfg = DriverConfig(
             robot=robot_name,
             joints=tuple(declare(self, "joints", list(robot.joint_names),
                                  "joint names on the topics, in the robot's joint order", read_only=True)),
-            rate_hz=declare(self, "rate", d.rate_hz, "control / state rate, Hz", float_range=(0.1, 100000.0),
-                            read_only=True),
+            rate_hz=declare(self, "rate", ROS2_CONTROL_RATE_HZ if ros2_control else d.rate_hz,
+                            "control / state rate, Hz (default 1000; 100 with interface ros2_control)",
+                            float_range=(0.1, 100000.0), read_only=True),
             mode=declare(self, "mode", d.mode, f"{' | '.join(MODES)}: wall-clock timer, or one period per "
                          "answered state (deterministic)", read_only=True),
             command_timeout_s=declare(self, "command_timeout", d.command_timeout_s,
@@ -157,11 +207,26 @@ class DriverNode(Node):
                                  float_range=(0.0, 0.01), read_only=True)
         return cfg
 
+    def _state_layout(self) -> list:
+        """interface ros2_control: check `state_joints` and prepare the arrays joint_states are filled into (the
+        arm's values at their slots, the other joints at 0)."""
+        names = [str(name) for name in self.state_joints]
+        missing = [j for j in self.names if names.count(j) != 1]
+        if missing or len(set(names)) != len(names):
+            raise ConfigError(f"state_joints {names}: expected each of {self.names} once and no duplicates")
+        self._slots = np.array([names.index(j) for j in self.names], dtype=np.intp)
+        self._state_arrays = tuple(np.zeros(len(names)) for _ in FIELDS)
+        return names
+
     # ------------------------------------------------------------------------------------------ state
     def state_message(self):
         """The current state as joint_states publishes it (CDR bytes, or a JointState without the codec)."""
         stamp_ns, q, dq, effort = self.core.sample()
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        if self.ros2_control:
+            slots, (q_all, dq_all, effort_all) = self._slots, self._state_arrays
+            q_all[slots], dq_all[slots], effort_all[slots] = q, dq, effort
+            q, dq, effort = q_all, dq_all, effort_all
         return self.state_pub.serialize(sec, nanosec, q, dq, effort)
 
     def publish_state(self, msg=None) -> None:
@@ -174,9 +239,15 @@ class DriverNode(Node):
         self._published_ns = time.monotonic_ns()
 
     def on_tick(self, now_ns: int) -> None:
-        """Realtime: integrate the periods due at this wall-clock time, publish the newest."""
+        """Realtime: integrate the periods due at this wall-clock time, publish the newest (ros2_control: then write
+        the newest command and integrate the period after it, see the module docstring)."""
         due = self.scheduler.due(now_ns)
-        if due:
+        if due and self.ros2_control:
+            self.core.tick(due, now_ns + self._catch_up_ns, time.monotonic_ns)
+            self.state_pub.publisher.publish(self.state_message())
+            self._note(self.core.write_pending(), "commands")
+            self.core.integrate_ahead()
+        elif due:
             ready = self.core.tick(due, now_ns + self._catch_up_ns, time.monotonic_ns)
             msg = self._ready if ready else self.state_message()
             self._ready = None
@@ -218,6 +289,56 @@ class DriverNode(Node):
         if outcome.notice is not None:
             self.warnings.note("torque off", outcome.notice)    # logged by the warnings' timer, not in this callback
 
+    def on_forward(self, data) -> None:
+        """interface ros2_control: a Float64MultiArray command (bytes) — validated and kept as the newest; lockstep:
+        it answers the waiting state (the period is integrated with the command in force, then it is written)."""
+        arrival_ns = time.monotonic_ns()
+        try:
+            if self.forward_wire is None:
+                raise WireError("")
+            values = self.forward_wire.decode(data)
+        except WireError as err:
+            values = self._read_forward(data, err)
+        if values is None:
+            return
+        outcome = self.core.forward_command(values)
+        if self.core.lockstep:
+            if outcome.answers:
+                self.core.advance()
+                state = self.state_message()      # read before the write: its effort is the current in force
+                self._note(self.core.write_pending(), "commands")
+                self.publish_state(state)
+        elif outcome.sample is not None and self.scheduler is not None:
+            self.latency.answered(outcome.sample, arrival_ns - self.scheduler.start_ns - outcome.sample *
+                                  self.core.period_ns)
+        self._note(outcome, "commands")
+
+    def _read_forward(self, data, err):
+        """Bytes the codec did not read: rclpy's reader for another representation, else a rejection (None)."""
+        from omx_control.nodes.wire import OtherRepresentation, known_representation
+        if self.forward_wire is not None and not isinstance(err, OtherRepresentation):
+            self._note(self.core.unreadable(self.command_topic, str(err)), "commands")
+            return None
+        if not known_representation(data):
+            self._note(self.core.unreadable(self.command_topic, "not a serialized message"), "commands")
+            return None
+        try:
+            from rclpy.serialization import deserialize_message
+            return np.asarray(deserialize_message(data, Float64MultiArray).data, dtype=float)
+        except Exception as exc:  # noqa: BLE001 - bad input, not a crash
+            self._note(self.core.unreadable(self.command_topic, f"{type(exc).__name__}: {exc}"), "commands")
+            return None
+
+    def _note(self, outcome, kind: str) -> None:
+        """A command's rejection or notice, for the warnings' timer (never logged from the callback)."""
+        if outcome is None:
+            return
+        if outcome.reason is not None:
+            self.warnings.note(f"{self.command_topic if kind == 'commands' else 'goal_' + kind} rejected: "
+                               f"{outcome.reason}", outcome.detail)
+        if outcome.notice is not None:
+            self.warnings.note("torque off", outcome.notice)
+
     # --------------------------------------------------------------------------------------- services
     def on_reboot(self, _request, response):
         response.success, response.message = self.core.reboot()
@@ -243,6 +364,9 @@ class DriverNode(Node):
         array = DiagnosticArray()
         array.header.stamp = runtime.ns_to_stamp(self.core.published_stamp_ns)
         servos, info = self.core.servo_status(), self.core.driver_status()
+        info["interface"] = self.interface
+        info["command_topics"] = (self.command_sub.topic_name if self.ros2_control else
+                                  "goal_current, goal_effort")
         if self.scheduler is not None:
             info.update(self.scheduler.stats())
             info.update(self.latency.stats(self.scheduler.ticks + 1))   # one sample per tick + the one out

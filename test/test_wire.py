@@ -201,3 +201,57 @@ def test_in_order_mode_delivers_every_waiting_message():
     sub = _subscription(lambda s: got.append(s.sec), False, [_state_bytes(k) for k in (2, 3)])
     sub._on_bytes(_state_bytes(1))
     assert got == [1, 2, 3] and sub.skipped == 0
+
+
+# ----------------------------------------------------------------------------------- std_msgs/Float64MultiArray
+@pytest.mark.parametrize("n", [1, 4, 5])
+def test_float64_array_encode_reads_back_with_rclpy_exactly(n):
+    """Issue 13: the controller's forward_effort command is the bytes rclpy.serialization writes for the same
+    Float64MultiArray (empty layout, data_offset 0, the values bit-exact)."""
+    from std_msgs.msg import Float64MultiArray
+    from omx_control.nodes.wire import Float64ArrayWire
+    wire = Float64ArrayWire(n)
+    assert wire.verify() is None
+    values = RNG.standard_normal(n)
+    ours, theirs = wire.encode(values), serialize_message(Float64MultiArray(data=values.tolist()))
+    assert len(ours) == len(theirs) == 20 + 8 * n
+    assert ours[:16] == theirs[:16] and ours[20:] == theirs[20:]      # bytes 16-19: padding, never compared
+    msg = deserialize_message(ours, Float64MultiArray)
+    assert list(msg.layout.dim) == [] and msg.layout.data_offset == 0
+    assert np.array_equal(np.asarray(msg.data), values)
+
+
+@pytest.mark.parametrize("case", ["plain", "dimensions", "other count", "empty"])
+def test_float64_array_decode_of_any_message_matches_rclpy(case):
+    """Whatever layout a publisher sets (ros2 topic pub, another controller), decode reads the same data as
+    rclpy: the fixed-offset path for the layout we send, a full parse for dimensions with labels or another count."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    from omx_control.nodes.wire import Float64ArrayWire
+    values = {"plain": [0.1, -0.2, 0.3, 4.0], "dimensions": [1.0, 2.0, 3.0, 4.0], "other count": [1.0] * 5,
+              "empty": []}[case]
+    msg = Float64MultiArray(data=values)
+    if case == "dimensions":
+        msg.layout.dim = [MultiArrayDimension(label="joints", size=4, stride=4),
+                          MultiArrayDimension(label="x", size=1, stride=1)]
+        msg.layout.data_offset = 2
+    decoded = Float64ArrayWire(4).decode(serialize_message(msg))
+    assert np.array_equal(decoded, np.asarray(deserialize_message(serialize_message(msg), Float64MultiArray).data))
+    assert not decoded.flags.writeable
+
+
+@pytest.mark.parametrize("data", [b"", b"\x00\x01\x00\x00", b"\x00\x01\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x09",
+                                  b"\x00\x01\x00\x00" + (1000).to_bytes(4, "little") + bytes(8),
+                                  b"\x00\x01\x00\x00" + bytes(8) + (4).to_bytes(4, "little") + bytes(8)],
+                         ids=["empty", "header only", "truncated count", "1000 dimensions", "values past the end"])
+def test_float64_array_bytes_that_are_none_raise_wire_error(data):
+    """Bytes that are no Float64MultiArray, or one beyond the limits, are refused (WireError), not misread."""
+    from omx_control.nodes.wire import Float64ArrayWire
+    with pytest.raises(WireError):
+        Float64ArrayWire(4).decode(data)
+
+
+def test_float64_array_beyond_the_value_limit_is_refused_before_it_is_read():
+    from std_msgs.msg import Float64MultiArray
+    from omx_control.nodes.wire import MAX_JOINTS, Float64ArrayWire
+    with pytest.raises(WireError, match="values: at most"):
+        Float64ArrayWire(4).decode(serialize_message(Float64MultiArray(data=[0.0] * (MAX_JOINTS + 1))))

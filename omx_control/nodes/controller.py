@@ -1,7 +1,10 @@
 """`omx_controller`: node `pdgc_controller`, the control laws of DESIGN §5 on joint_states.
 
 Each `joint_states` sample is answered by one command carrying that sample's stamp, on
-`goal_current` (A = u / torque_constant) or `goal_effort` (N·m) by `command_interface`, and by a
+`goal_current` (A = u / torque_constant) or `goal_effort` (N·m) by `command_interface` (or, with
+`forward_effort` for the real arm under ros2_control, issue 13, a std_msgs/Float64MultiArray of u in N·m
+in `joints` order on `command_topic`, default /effort_controller/commands: the topic of an
+effort_controllers/JointGroupEffortController named effort_controller; it has no stamp), and by a
 `reference` message (θd, θ̇d, commanded torque after saturation) — the newest waiting sample only
 (issue 11): when several wait (the controller fell behind), the older ones are obsolete, answering
 them would only delay the loop; they are counted as skipped. The law, the references and the
@@ -48,6 +51,7 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from omx_control import laws, stability
@@ -55,7 +59,7 @@ from omx_control.config import config_path
 from omx_control.errors import ConfigError
 from omx_control.joint_io import JointInputError, JointOrder
 from omx_control.model import load_robot
-from omx_control.nodes.wire import FIELDS, Sample
+from omx_control.nodes.wire import FIELDS, Float64ArrayWire, Sample
 from omx_control.references import ReferenceSchedule
 from omx_control.timing import DelayHistogram
 
@@ -64,7 +68,10 @@ try:  # seed 001 eq. 23 bound (lead's module)
 except ImportError:  # pragma: no cover - older trees
     proportional_gain_bounds = None
 
-COMMAND_INTERFACES = ("current", "effort")
+COMMAND_INTERFACES = ("current", "effort", "forward_effort")
+#: forward_effort: the command topic of ros2_controllers' effort_controllers/JointGroupEffortController named
+#: effort_controller (config/ros2_control/omx_effort_controllers.yaml)
+DEFAULT_COMMAND_TOPIC = "/effort_controller/commands"
 ELBOWS = ("up", "down")
 POSITION_LIMIT = 100.0     # rad: anything larger in joint_states is garbage, not an angle
 VELOCITY_LIMIT = 1000.0    # rad/s
@@ -157,6 +164,7 @@ class Controller(Node):
         # publishes the OM-X's gripper joints beside the arm's): picked by name, the rest ignored (issue 13)
         self.order = JointOrder(self.names, ignore_extra=True)
         self.ignored_joints: list[str] = []     # extra names seen in joint_states, each noted once
+        self._extra_noted = ()                  # the JointOrder.extra tuple last noted (same object while cached)
         n = len(self.names)
         settings = {
             "control_law": declare(self, "control_law", defaults["control_law"],
@@ -170,7 +178,8 @@ class Controller(Node):
             "torque_limit": declare(self, "torque_limit", float(defaults["torque_limit"]),
                                     "|u| limit per joint, N·m", float_range=(1e-6, 1000.0)),
             "command_interface": declare(self, "command_interface", defaults["command_interface"],
-                                         "current: goal_current in A | effort: goal_effort in N·m"),
+                                         "current: goal_current in A | effort: goal_effort in N·m | "
+                                         "forward_effort: Float64MultiArray in N·m on command_topic (ros2_control)"),
             "torque_constant": declare(self, "torque_constant", float(defaults["torque_constant"]),
                                        "k_t of the servos, N·m/A", float_range=(1e-6, 100.0)),
             "stale_timeout": declare(self, "stale_timeout", float(defaults["stale_timeout"]),
@@ -194,6 +203,13 @@ class Controller(Node):
         self.inertia_min = stability.workspace_inertia_bounds(self.robot)[0]
         self._fallback = None          # (rate Hz, spectral radius) while fallback gains are in use
         self.fallback_switches = 0
+        self.command_topic = declare(self, "command_topic", str(defaults.get("command_topic", DEFAULT_COMMAND_TOPIC)),
+                                     "forward_effort: the std_msgs/Float64MultiArray topic of the ros2_control "
+                                     "effort group controller (N·m, in `joints` order)", read_only=True)
+        self.pub_forward = None        # created when command_interface is forward_effort (_apply)
+        self.forward_wire = Float64ArrayWire(n)
+        if self.forward_wire.verify() is not None:   # another data representation: ordinary messages
+            self.forward_wire = None
         self._apply(settings)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -250,7 +266,7 @@ class Controller(Node):
         self.create_timer(1.0, self.publish_diagnostics, clock=steady)
         self._warm_up()
         self.get_logger().info(
-            f"ready: law {self.law_name}, robot {self.robot.name}, output {self.interface}, "
+            f"ready: law {self.law_name}, robot {self.robot.name}, output {self.interface} on {self.output_topic()}, "
             f"kp {self.kp.tolist()}, kd {self.kd.tolist()}")
         # everything alive now (model, rclpy, numpy) is never scanned again by the cyclic GC, so a
         # collection triggered by the tick's allocations stays short (bench: p99 of the callback)
@@ -272,6 +288,8 @@ class Controller(Node):
             self._fallback = None      # new gains (or fallback off): judged again at the measured rate
         self.torque_limit = float(settings["torque_limit"])
         self.interface = settings["command_interface"]
+        if self.interface == "forward_effort" and self.pub_forward is None:
+            self.pub_forward = self.create_publisher(Float64MultiArray, self.command_topic, runtime.COMMAND_QOS)
         self.torque_constant = float(settings["torque_constant"])
         self.stale_timeout = float(settings["stale_timeout"])
         self.stale_timeout_ns = int(self.stale_timeout * 1e9)
@@ -321,8 +339,9 @@ class Controller(Node):
             self.bad_states += 1
             self.warnings.note(f"bad joint_states skipped ({err.reason})", str(err))
             return False
-        if self.order.extra:
-            self._note_extra(self.order.extra)
+        extra = self.order.extra
+        if extra and extra is not self._extra_noted:   # JointOrder hands back its cached tuple: one check a tick
+            self._note_extra(extra)
         sec, nanosec = sample.sec, sample.nanosec
         stamp_ns = sec * 1_000_000_000 + nanosec
         age_ns = self._now_ns() - stamp_ns
@@ -338,12 +357,26 @@ class Controller(Node):
             u = laws.saturate(self.law(self.robot, q, dq, qd, dqd, ddqd, self.kp, self.kd), self.torque_limit)
         if self.interface == "current":
             self.pub_current.publish(sec, nanosec, u / self.torque_constant)
-        else:
+        elif self.interface == "effort":
             self.pub_effort.publish(sec, nanosec, u)
+        else:
+            self.pub_forward.publish(self._forward_message(u))
         self.pub_reference.publish(sec, nanosec, qd, dqd, u)
         self._t_last, self._q_last = t, q
         self._record(stamp_ns, age_ns, u)
         return True
+
+    def _forward_message(self, u):
+        """forward_effort: u (N·m, `joints` order) as Float64MultiArray bytes (or a message without the codec)."""
+        if self.forward_wire is not None:
+            return self.forward_wire.encode(u)
+        return Float64MultiArray(data=u.tolist())
+
+    def output_topic(self):
+        """The resolved topic the commands go to under the current command_interface."""
+        if self.interface == "forward_effort":
+            return self.pub_forward.topic_name
+        return (self.pub_current if self.interface == "current" else self.pub_effort).publisher.topic_name
 
     def _record(self, stamp_ns, age_ns, u):
         """Bookkeeping of an answered sample: its stamp (the rate), its age (diagnostics), the command
@@ -386,6 +419,7 @@ class Controller(Node):
         for publisher, values in ((self.pub_current, (u,)), (self.pub_effort, (u,)),
                                   (self.pub_reference, (q, zero, u))):
             publisher.serialize(0, 0, *values)
+        self._forward_message(u)
         self._u_ring[0] = u
         self._match_effort(Sample(0, 0, "", self.names, q, zero, u), 0)   # (its lag is not kept)
         self.lags_recent = DelayHistogram()
@@ -553,7 +587,9 @@ class Controller(Node):
     # ------------------------------------------------------------------ housekeeping (not the tick)
     def _note_extra(self, extra):
         """Joints in joint_states that this controller does not drive: each name noted once (diagnostics, one log
-        line from housekeeping), not an error."""
+        line from housekeeping), not an error. Called by the tick only when `extra` is another tuple than the last
+        one noted (JointOrder keeps one per name list), so a steady stream of the same names costs nothing here."""
+        self._extra_noted = extra
         new = [name for name in extra if name not in self.ignored_joints]
         if new:
             self.ignored_joints.extend(new)
@@ -664,7 +700,8 @@ class Controller(Node):
             return self._delay_measured
         self.lags_recent = DelayHistogram()
         (p90,) = lags.percentiles_s(90)
-        return min(int(MAX_DELAY_S * rate), max(0, int(round(p90 * rate)) - 1))
+        # at least one period: at ros2_control's 100 Hz a command waits a period for the next update (issue 13)
+        return min(max(1, int(MAX_DELAY_S * rate)), max(0, int(round(p90 * rate)) - 1))
 
     def measured_rate(self):
         """Rate (Hz) of the answered samples: the median stamp step over the last RATE_SPAN_NS of sample time
@@ -712,6 +749,7 @@ class Controller(Node):
             "gains": "configured" if self._fallback is None else "fallback", "fallback_switches":
             self.fallback_switches, "kp": np.round(self.kp, 6).tolist(), "kd": np.round(self.kd, 6).tolist(),
             "control_law": self.law_name, "command_interface": self.interface,
+            "command_topic": self.output_topic(),
         }
         values.update(sorted(self.warnings.totals.items()))      # refusals and bad input, by reason
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]

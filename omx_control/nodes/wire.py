@@ -1,5 +1,7 @@
 """sensor_msgs/JointState on the wire: the serialized (CDR) form, read and written without rclpy's message
-conversion, for the 1-4 kHz paths (joint_states, goal_current / goal_effort, reference).
+conversion, for the 1-4 kHz paths (joint_states, goal_current / goal_effort, reference); and
+std_msgs/Float64MultiArray, the command of ros2_controllers' forward_command_controller (issue 13:
+`Float64ArrayWire`).
 
 Why: rclpy turns every received message into a Python object (~9 µs for a 4-joint JointState here) and every
 published one back into C (~4 µs, plus ~4-7 µs to build it), and in the loop a process that slept between
@@ -18,6 +20,10 @@ Bad input costs next to nothing (issue 11): a message larger than `MAX_MESSAGE_B
 `MAX_JOINTS` names or values per field, or a name / frame_id longer than `MAX_NAME_BYTES` is refused before it is
 parsed further (`WireError`), so no work grows with a bad message's size.
 
+std_msgs/Float64MultiArray: layout.dim (uint32 count, then per dimension label (string), size, stride (uint32)),
+layout.data_offset (uint32), data (uint32 count, then the float64 values 8-aligned). A command has no dimensions:
+20 bytes of header and counts, then 8 per value.
+
 `verify()` checks the codec against rclpy.serialization once (the nodes call it at start-up and fall back to
 ordinary messages if it fails, e.g. under an rmw with another data representation).
 """
@@ -28,7 +34,7 @@ from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["FIELDS", "header_sequence_count", "known_representation", "MAX_JOINTS", "MAX_MESSAGE_BYTES", "MAX_NAME_BYTES", "JointStateWire", "OtherRepresentation",
+__all__ = ["FIELDS", "Float64ArrayWire", "header_sequence_count", "known_representation", "MAX_JOINTS", "MAX_MESSAGE_BYTES", "MAX_NAME_BYTES", "JointStateWire", "OtherRepresentation",
            "WireError", "Sample", "parse"]
 
 FIELDS = ("position", "velocity", "effort")
@@ -275,3 +281,105 @@ class JointStateWire:
         if decoded.stamp_ns != 1_765_000_000_123_456_789 or decoded.name != self.names:
             return "decoded header or names differ from rclpy's serialization"
         return None
+
+
+# ----------------------------------------------------------------------------------- std_msgs/Float64MultiArray
+_ARRAY_HEAD = 12                                  # dim count, data_offset, data count (no dimensions)
+_ARRAY_DATA = _align(len(ENCAPSULATION) + _ARRAY_HEAD, 8)   # 20: where the values start without dimensions
+#: A Float64MultiArray a node reads has at most this many dimensions (a command vector has none, an image-like
+#: array two or three): more is bad input, refused before it is parsed further.
+MAX_DIMENSIONS = 8
+
+
+class Float64ArrayWire:
+    """Serialized std_msgs/Float64MultiArray with `n` values and an empty layout (dim [], data_offset 0): what
+    ros2_controllers' forward_command_controller reads (its `~/commands` topic; N·m for an effort group).
+
+    encode(values) -> bytes for Publisher.publish; decode(data) -> read-only (k,) float64 view of the message's
+    values (any layout: dimensions are read past, not interpreted), WireError for bytes that are not one or
+    exceed the limits (more than MAX_JOINTS values, MAX_DIMENSIONS dimensions, a label beyond MAX_NAME_BYTES).
+    """
+
+    def __init__(self, n: int):
+        self.n = int(n)
+        buf = bytearray(ENCAPSULATION)
+        buf += _U32.pack(0) + _U32.pack(0) + _U32.pack(self.n)      # no dimensions, data_offset 0, n values
+        buf += bytes(_ARRAY_DATA - len(buf))
+        self._head = bytes(buf[4:4 + _ARRAY_HEAD])
+        self.size = _ARRAY_DATA + 8 * self.n
+        buf += bytes(8 * self.n)
+        self._template = buf
+
+    def encode(self, values) -> bytes:
+        """Bytes of one message carrying the (n,) values (float64, in this order)."""
+        data = values.tobytes() if type(values) is np.ndarray and values.dtype == np.float64 else \
+            np.asarray(values, dtype=np.float64).tobytes()
+        if len(data) != 8 * self.n:
+            raise ValueError(f"{len(data) // 8} values: expected {self.n}")
+        buf = self._template
+        buf[_ARRAY_DATA:] = data
+        return bytes(buf)
+
+    def decode(self, data) -> np.ndarray:
+        """A received message -> its values (read-only float64 view; any count up to MAX_JOINTS)."""
+        size = len(data)
+        if size - self.size in _TAIL and data[:2] == ENCAPSULATION[:2] and data[4:4 + _ARRAY_HEAD] == self._head:
+            return np.frombuffer(data, "<f8", self.n, _ARRAY_DATA)            # the layout a controller sends
+        return parse_float64_array(data)
+
+    def verify(self) -> Optional[str]:
+        """None if encode/decode agree with rclpy.serialization (also for a message with dimensions), else what
+        differs."""
+        from rclpy.serialization import deserialize_message, serialize_message
+        from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+        values = np.random.default_rng(7).standard_normal(self.n)
+        try:
+            ours = deserialize_message(self.encode(values), Float64MultiArray)
+            theirs = Float64MultiArray(data=values.tolist())
+            decoded = self.decode(serialize_message(theirs))
+            theirs.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
+            theirs.layout.data_offset = 0
+            decoded_dims = self.decode(serialize_message(theirs))
+        except Exception as exc:  # noqa: BLE001 - any failure means: do not use the codec
+            return f"{type(exc).__name__}: {exc}"
+        if list(ours.layout.dim) or ours.layout.data_offset != 0:
+            return "encoded layout differs from rclpy's reading of it"
+        if not np.array_equal(np.asarray(ours.data, dtype=float), values):
+            return "encoded data differ from rclpy's reading of them"
+        if not (np.array_equal(decoded, values) and np.array_equal(decoded_dims, values)):
+            return "decoded data differ from rclpy's serialization"
+        return None
+
+
+def parse_float64_array(data) -> np.ndarray:
+    """Any serialized std_msgs/Float64MultiArray within the limits -> its data as a read-only float64 view.
+    WireError if the bytes are not one or exceed a limit (checked before the part beyond it is read);
+    OtherRepresentation for another encapsulation."""
+    size = len(data)
+    if size > MAX_MESSAGE_BYTES:
+        raise WireError(f"oversized message: {size} bytes, at most {MAX_MESSAGE_BYTES} read")
+    if data[:2] != ENCAPSULATION[:2]:
+        head = bytes(data[:4]).hex()
+        if bytes(data[:2]) in _OTHER_REPRESENTATIONS and size > 4:
+            raise OtherRepresentation(f"encapsulation {head}: expected CDR little endian ({ENCAPSULATION.hex()})")
+        raise WireError(f"{size} bytes starting {head or '(none)'}: not a serialized Float64MultiArray")
+    try:
+        (dims,) = _U32.unpack_from(data, 4)
+        if dims > MAX_DIMENSIONS:
+            raise WireError(f"{dims} layout dimensions: at most {MAX_DIMENSIONS} read")
+        offset = 8
+        for _ in range(dims):
+            (length,) = _U32.unpack_from(data, offset)
+            _check_string(length, "a dimension label")
+            offset = _align(offset + 4 + length, 4) + 8                      # label, size, stride
+        offset += 4                                                          # data_offset
+        (count,) = _U32.unpack_from(data, offset)
+        _check_count(count, "values")
+        offset = _align(offset + 4, 8)
+        if offset + 8 * count > size:
+            raise WireError(f"{count} values past the end of {size} bytes")
+        values = np.frombuffer(data, "<f8", count, offset) if count else _EMPTY
+    except struct.error as exc:
+        raise WireError(f"not a serialized Float64MultiArray ({exc})") from None
+    return values
