@@ -22,7 +22,7 @@ demo: $(STAMP)
 
 # every study runs (outputs in out/NAME) even when one fails its checks; the target fails if any did
 studies: $(STAMP)
-	status=0; for s in dynamics table4 pelican robustness tracking; do \
+	status=0; for s in dynamics table4 closed_loop pelican robustness tracking; do \
 	  extra=; if [ $$s = table4 ]; then extra="--gains config/gains"; fi; \
 	  $(VENV)/bin/omx_study $$s --output-dir out/$$s $$extra || status=1; \
 	done; exit $$status

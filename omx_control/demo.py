@@ -95,7 +95,8 @@ class Child:
 
 class SampleClock:
     """The lockstep driver's sample time (its `clock` topic, the stamps of its states) seen from this process: an
-    rclpy node of its own, spun by `wait_until` (the demo itself has no other ROS work)."""
+    rclpy node of its own, spun by `wait_until` (the demo itself has no other ROS work). `step_s`: the stamp of the
+    first `reference` seen whose θd is the π/4 step (when the controller took the goal; None before)."""
 
     def __init__(self):
         import rclpy
@@ -109,12 +110,21 @@ class SampleClock:
         self.node = rclpy.create_node(f"omx_demo_{os.getpid()}", context=self.context)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        from sensor_msgs.msg import JointState
+
         self.now_s = None
-        self.node.create_subscription(Clock, "clock", self._on_clock,
-                                      QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.step_s = None
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.node.create_subscription(Clock, "clock", self._on_clock, qos)
+        self._reference = self.node.create_subscription(JointState, "reference", self._on_reference, qos)
 
     def _on_clock(self, msg):
         self.now_s = msg.clock.sec + 1e-9 * msg.clock.nanosec
+
+    def _on_reference(self, msg):
+        if self.step_s is None and len(msg.position) == len(STEP) and np.allclose(msg.position, STEP, atol=1e-9):
+            self.step_s = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            self.node.destroy_subscription(self._reference)      # one is enough: no 4 kHz work from here on
 
     def wait_until(self, condition, timeout: float) -> bool:
         deadline = time.monotonic() + timeout
@@ -128,6 +138,20 @@ class SampleClock:
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
+
+
+def ros_graph():
+    """(environment for the loop's processes, the held domain or None): the caller's ROS_DOMAIN_ID when set, else a
+    ROS graph of its own — a lockstep driver that hears another joint_states publisher (a robot, another demo) is
+    not this loop (omx_control.domains: a free id in 1-101, held until this process ends); discovery on localhost
+    unless ROS_AUTOMATIC_DISCOVERY_RANGE is set."""
+    held = None
+    if "ROS_DOMAIN_ID" not in os.environ:
+        from omx_control.domains import hold_domain
+        held = hold_domain()
+        os.environ["ROS_DOMAIN_ID"] = str(held.id)
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return dict(os.environ, PYTHONUNBUFFERED="1"), held
 
 
 def _progress(stage: str, text: str, started: float) -> None:
@@ -199,8 +223,10 @@ def run_loop(gains: Path, out: Path, env: dict, started: float) -> Path:
         _run("omx_control.nodes.goal", ["joint", *(f"{x:.17g}" for x in STEP), "--wait", "--tolerance", "1e-3",
                                         "--timeout", "120"], env, "step", timeout=180.0)
         # --wait returns once settled; record on until 2 s of sample time (the lockstep driver's clock: it runs
-        # as fast as the loop answers, slower than the wall clock on a busy machine) after the goal was sent
-        if not clock.wait_until(lambda now: now >= t_sent + RECORD_AFTER_STEP_S, 300.0):
+        # as fast as the loop answers, faster or slower than the wall clock) after the controller took the goal
+        # (omx_goal's start-up can take a second of sample time: counted from sending, a slow set's window was cut)
+        if not clock.wait_until(lambda now: now >= (clock.step_s if clock.step_s is not None else t_sent)
+                                + RECORD_AFTER_STEP_S, 300.0):
             raise StageError("step", f"the sample clock stopped at {clock.now_s:.3f} s (driver log: {driver.tail()})")
         _progress("step", f"settled within 1e-3 rad; recorded until {RECORD_AFTER_STEP_S:g} s of sample time after "
                   "the goal", started)
@@ -289,16 +315,8 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
-    held = None
-    if "ROS_DOMAIN_ID" not in os.environ:
-        # a ROS graph of its own: a lockstep driver that hears another joint_states publisher (a robot, another
-        # demo) is not this loop (omx_control.domains: a free id in 1-101, held while the demo runs)
-        from omx_control.domains import hold_domain
-        held = hold_domain()
-        os.environ["ROS_DOMAIN_ID"] = str(held.id)
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    _progress("start", f"ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}" + (" (held for this run)" if held else ""),
+    env, held = ros_graph()
+    _progress("start", f"ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}" + (" (held for this run)" if held else ""),
               time.monotonic())
     started = time.monotonic()
     stage = "tune"

@@ -35,6 +35,13 @@ def _tracking(args):
                         plot=not args.no_plot)
 
 
+def _closed_loop(args):
+    from ..studies import closed_loop
+
+    criteria = closed_loop.CRITERIA if args.criterion == "all" else (args.criterion,)
+    return closed_loop.run(args.output_dir, criteria, plot=not args.no_plot)
+
+
 def _pelican(args):
     from ..studies import pelican
 
@@ -51,6 +58,8 @@ def _robustness(args):
 STUDIES = {
     "dynamics": (_dynamics, "seed 000 Fig. 3: Euler–Lagrange model vs Pinocchio RNEA along a 4-5-6-7 move"),
     "table4": (_table4, "seed 000 Tables III/IV, Figs. 4-8: the five Table III gain sets on the pi/4 step"),
+    "closed_loop": (_closed_loop, "seed 000 Table IV through the processes: lockstep driver + controller + recorder, "
+                                  "the bag analysed, beside the tuner's rollout and the paper"),
     "pelican": (_pelican, "seed 001 §5: eq. 23 bounds, k_g, gains (37)/(38) through the DC motors (Figs. 1-2)"),
     "robustness": (_robustness, "seed 001 Prop. 2: final errors with 10 % errors in g(q_d), K_m, R vs eq. 28"),
     "tracking": (_tracking, "seed 002 §4, Figs. 1-3: PD, PD+feedforward, modified PD+feedforward tracking a line "
@@ -59,7 +68,7 @@ STUDIES = {
 
 # study -> (default duration s, default rate Hz) of its --duration / --rate
 TIMING = {"dynamics": (2.0, 1000.0), "table4": (1.0, 4000.0), "pelican": (5.0, 1000.0), "robustness": (20.0, 1000.0)}
-JSON_STUDIES = frozenset({"table4", "pelican", "robustness", "tracking"})
+JSON_STUDIES = frozenset({"table4", "closed_loop", "pelican", "robustness", "tracking"})
 
 
 def _positive(text):
@@ -74,6 +83,9 @@ def _extra_arguments(name, p) -> None:
     if name == "table4":
         p.add_argument("--gains", type=Path, metavar="DIR",
                        help="add the tuner's tuned_<criterion>.yaml found in DIR as more rows (e.g. config/gains)")
+    elif name == "closed_loop":
+        p.add_argument("--criterion", choices=("all", "iae", "ise", "itae", "itse", "ptl"), default="all",
+                       help="the Table III row to run (default all five, ~15 s each)")
     elif name == "tracking":
         p.add_argument("--rate", type=_positive, default=1000.0,
                        help="control rate of seed 002's robot, Hz (not given by the paper; default 1000)")
@@ -123,6 +135,9 @@ def main(argv=None) -> int:
     except (OSError, ValueError) as exc:
         print(f"omx_study: error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:      # a study's processes failed (closed_loop: the stage and why)
+        print(f"omx_study: {args.study} failed: {exc}", file=sys.stderr)
+        return 1
     print(to_json(args.study, result) if getattr(args, "json", False) else result.report())
     return 0 if result.passed else 1
 
