@@ -37,7 +37,7 @@ NAMES = ["joint1", "joint2", "joint3", "joint4"]
 
 def echo_main():
     """The baseline node: answers each joint_states sample on goal_current with its stamp, zero current."""
-    from omx_control.nodes import runtime
+    from omx_control.ros import runtime
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
@@ -65,7 +65,7 @@ def tick_cost(samples=5000):
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
-    from omx_control.nodes import runtime
+    from omx_control.ros import runtime
     from omx_control.nodes.controller import Controller
 
     controller = Controller()
@@ -122,7 +122,7 @@ class Phase:
         from sensor_msgs.msg import JointState
         from std_srvs.srv import Trigger
 
-        from omx_control.nodes.runtime import LATCHED_QOS, joint_state
+        from omx_control.ros.runtime import LATCHED_QOS, joint_state
 
         procs = []
 

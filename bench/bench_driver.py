@@ -116,7 +116,7 @@ def echo_baseline(h, steps):
     """Round trips per second through test/helpers/sample_node.py (ping -> pong)."""
     from sensor_msgs.msg import JointState
 
-    from omx_control.nodes.runtime import SENSOR_QOS, joint_state
+    from omx_control.ros.runtime import SENSOR_QOS, joint_state
     proc = start([sys.executable, str(REPO / "test/helpers/sample_node.py")])
     try:
         ping = h.node.create_publisher(JointState, "ping", SENSOR_QOS)
@@ -143,7 +143,7 @@ def lockstep_rate(h, steps, rate_hz):
     from sensor_msgs.msg import JointState
 
     from omx_control.model import load_robot
-    from omx_control.nodes.runtime import COMMAND_QOS, SENSOR_QOS, joint_state
+    from omx_control.ros.runtime import COMMAND_QOS, SENSOR_QOS, joint_state
     q0 = [0.0, -1.0, 1.0, 0.0]
     effort = load_robot("omx_x").gravity(np.array(q0))
     proc = start([str(BIN / "omx_driver"), "--ros-args", "-p", "mode:=lockstep", "-p", f"rate:={rate_hz}",
@@ -170,7 +170,7 @@ def realtime_timing(h, seconds, priority=0):
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
 
-    from omx_control.nodes.runtime import SENSOR_QOS
+    from omx_control.ros.runtime import SENSOR_QOS
     proc = start([str(BIN / "omx_driver"), "--ros-args", "-p", "mode:=realtime", "-p", "rate:=1000.0",
                   "-p", "diagnostics_rate:=1.0", "-p", f"realtime_priority:={priority}"])
     try:

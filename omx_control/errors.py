@@ -1,7 +1,7 @@
 """Errors shared by the whole package (bottom floor: no rclpy, no numpy).
 
 `ConfigError` is what every loader, node and CLI raises for a bad parameter, argument or file.
-The runtime (`omx_control.nodes.runtime.run_node`) and the CLIs turn it into exactly one
+The runtime (`omx_control.ros.runtime.run_node`) and the CLIs turn it into exactly one
 stderr line ``<program>: error: <message>`` and exit status 2, so the message must stand on
 its own: say what was wrong *and* what was expected, e.g.
 

@@ -35,10 +35,10 @@ import os
 import sys
 import time
 
-from omx_control.nodes import runtime  # noqa: I001  (first: start-up signal cover)
-from omx_control.nodes.runtime import (COMMAND_QOS, NEWEST_QOS, SENSOR_QOS, JointStatePublisher, Sample,
+from omx_control.ros import runtime  # noqa: I001  (first: start-up signal cover)
+from omx_control.ros.runtime import (COMMAND_QOS, NEWEST_QOS, SENSOR_QOS, JointStatePublisher, Sample,
                                        ThrottledWarnings, declare, subscribe_joint_states)
-from omx_control.nodes.wire import FIELDS, Float64ArrayWire, WireError
+from omx_control.ros.wire import FIELDS, Float64ArrayWire, WireError
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -315,7 +315,7 @@ class DriverNode(Node):
 
     def _read_forward(self, data, err):
         """Bytes the codec did not read: rclpy's reader for another representation, else a rejection (None)."""
-        from omx_control.nodes.wire import OtherRepresentation, known_representation
+        from omx_control.ros.wire import OtherRepresentation, known_representation
         if self.forward_wire is not None and not isinstance(err, OtherRepresentation):
             self._note(self.core.unreadable(self.command_topic, str(err)), "commands")
             return None

@@ -366,7 +366,7 @@ def test_lockstep_pi4_step_recorded_and_analysed_matches_the_probe(tmp_path):
     and the bag holds every joint_states sample the probe saw between t0 and tf."""
     from conftest import Proc
     from test_controller_driver import GAINS, RATE as LOOP_RATE, STEP, Loop
-    from omx_control.nodes.runtime import stamp_to_ns
+    from omx_control.ros.runtime import stamp_to_ns
     loop = Loop(tmp_path / "loop", ("--params-file", GAINS / "paper_ise.yaml"))
     bag = tmp_path / "bag"
     try:
@@ -502,7 +502,7 @@ def test_fast_mcap_reader_gives_the_rosbags_readers_analysis(tmp_path, monkeypat
     writer = BagWriter(bag)
     for topic in ("/joint_states", "/reference", "/goal_current"):
         writer.add_topic(topic, "sensor_msgs/msg/JointState")
-    from omx_control.nodes.wire import JointStateWire
+    from omx_control.ros.wire import JointStateWire
     wire = JointStateWire(["joint1", "joint2", "joint3", "joint4"])
     for k, stamp in enumerate(arrays["stamps_ns"]):
         sec, nanosec = divmod(int(stamp), 1_000_000_000)

@@ -21,7 +21,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from omx_control import metrics
 from omx_control.model import load_robot
-from omx_control.nodes.runtime import LATCHED_QOS, joint_state, stamp_to_ns
+from omx_control.ros.runtime import LATCHED_QOS, joint_state, stamp_to_ns
 
 ROBOT = load_robot("omx_x")
 NAMES = list(ROBOT.joint_names)

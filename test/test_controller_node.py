@@ -20,7 +20,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from omx_control.model import load_robot
-from omx_control.nodes.runtime import (LATCHED_QOS, SENSOR_QOS, joint_state,
+from omx_control.ros.runtime import (LATCHED_QOS, SENSOR_QOS, joint_state,
                                        stamp_to_ns)
 
 ROBOT = load_robot("omx_x")
@@ -217,7 +217,7 @@ def test_bad_joint_states_are_skipped_and_reported(probe, controller, names, pos
 
 
 def test_unreadable_joint_states_bytes_are_skipped_and_reported(probe, controller):
-    """joint_states is read as bytes (omx_control.nodes.wire): bytes no JointState reader accepts are a bad
+    """joint_states is read as bytes (omx_control.ros.wire): bytes no JointState reader accepts are a bad
     sample like any other (counted, warned, no crash)."""
     probe.clear()
     probe.states.publish(b"\x00\x01\x00\x00" + b"\xff" * 40)         # counts 0xffffffff: no JointState

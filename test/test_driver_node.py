@@ -16,7 +16,7 @@ import yaml
 
 from omx_control.config import config_path
 from omx_control.model import load_robot
-from omx_control.nodes.runtime import joint_state, stamp_to_ns
+from omx_control.ros.runtime import joint_state, stamp_to_ns
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
@@ -242,7 +242,7 @@ def test_lockstep_late_command_leaves_the_last_valid_one_in_force(driver):
 
 
 def states_stamp(ns):
-    from omx_control.nodes.runtime import ns_to_stamp
+    from omx_control.ros.runtime import ns_to_stamp
     return ns_to_stamp(ns)
 
 
@@ -423,7 +423,7 @@ def test_command_with_an_extra_joint_is_used_by_name(lockstep_bus):
 
 
 def test_unreadable_command_bytes_rejected_counted_and_warned(lockstep_bus):
-    """goal_current is read as bytes (omx_control.nodes.wire): bytes no JointState reader accepts are
+    """goal_current is read as bytes (omx_control.ros.wire): bytes no JointState reader accepts are
     rejected as "unreadable bytes" and the last valid command stays in force."""
     proc, bus = lockstep_bus
     bus.send("current", [0.3, 0.0, 0.0, 0.0], bus.latest().header.stamp)

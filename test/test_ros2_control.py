@@ -23,7 +23,7 @@ from std_msgs.msg import Float64MultiArray
 from omx_control import laws, metrics, stability
 from omx_control.model import load_robot
 from omx_control.nodes.controller import DEFAULT_COMMAND_TOPIC
-from omx_control.nodes.runtime import LATCHED_QOS, SENSOR_QOS, joint_state, stamp_to_ns
+from omx_control.ros.runtime import LATCHED_QOS, SENSOR_QOS, joint_state, stamp_to_ns
 from omx_sim_driver.driver import DriverConfig, DriverCore
 from omx_sim_driver.node import ROS2_CONTROL_COMMAND_TOPIC, ROS2_CONTROL_RATE_HZ, ROS2_CONTROL_STATE_JOINTS
 

@@ -1,4 +1,4 @@
-"""omx_control.nodes.runtime: run_node's exit contract, parameter helpers, stamps, throttled warnings.
+"""omx_control.ros.runtime: run_node's exit contract, parameter helpers, stamps, throttled warnings.
 
 Process tests start test/helpers/sample_node.py (an echo node built on the runtime) in the
 session's isolated ROS domain (conftest) and talk to it with the in-process probe.
@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from omx_control.nodes import runtime
+from omx_control.ros import runtime
 from sensor_msgs.msg import JointState
 
 SAMPLE = "test/helpers/sample_node.py"
@@ -63,7 +63,7 @@ def test_sigint_during_node_init_exits_0_without_traceback(launch):
 @pytest.mark.parametrize("delay_s", [0.0, 0.05, 0.1, 0.2])
 def test_sigint_during_imports_and_rclpy_init_exits_0_without_traceback(launch, delay_s):
     # Python's own start-up (~50 ms here) is before any package code can run and is not covered;
-    # from `import omx_control.nodes` on (rclpy/numpy imports ~0.25 s, rclpy.init, factory) it is.
+    # from `import omx_control.ros` on (rclpy/numpy imports ~0.25 s, rclpy.init, factory) it is.
     proc = start_sample(launch)
     assert proc.wait_for_output("sample_node: covered", timeout=20)
     time.sleep(delay_s)
@@ -124,7 +124,7 @@ def test_spin_hook_on_spin_is_called_after_each_spin_and_can_request_exit(launch
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_right_after_package_import_exits_0_quietly(launch, sig):
     # the start-up cover itself: a signal while a node module is still importing its dependencies
-    code = ("import omx_control.nodes, os, signal, time\n"
+    code = ("import omx_control.ros, os, signal, time\n"
             f"os.kill(os.getpid(), {int(sig)})\n"
             "time.sleep(5)\nprint('not reached')")
     proc = launch(sys.executable, "-c", code)

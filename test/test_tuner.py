@@ -329,7 +329,7 @@ def test_tuned_ise_yaml_on_driver_and_controller_gives_the_predicted_indices_wit
     from conftest import REPO, Probe
     from sensor_msgs.msg import JointState
 
-    from omx_control.nodes.runtime import LATCHED_QOS, joint_state, stamp_to_ns
+    from omx_control.ros.runtime import LATCHED_QOS, joint_state, stamp_to_ns
     path = REPO / "config" / "gains" / "tuned_ise.yaml"
     predicted = json.loads(path.with_name(path.name + ".json").read_text())["indices"]
     names = list(ROBOT.joint_names)

@@ -1,4 +1,4 @@
-"""JointState CDR codec (omx_control.nodes.wire) against rclpy.serialization, the reference for the bytes
+"""JointState CDR codec (omx_control.ros.wire) against rclpy.serialization, the reference for the bytes
 rmw_fastrtps_cpp sends (XCDR1 little endian): what the nodes publish must read back as the same message
 with rclpy, and every JointState rclpy writes must decode to the same values."""
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
-from omx_control.nodes.wire import FIELDS, JointStateWire, WireError, parse
+from omx_control.ros.wire import FIELDS, JointStateWire, WireError, parse
 
 NAMES = ["joint1", "joint2", "joint3", "joint4"]
 RNG = np.random.default_rng(3)
@@ -87,7 +87,7 @@ def test_encode_refuses_a_value_count_other_than_the_joint_count():
 def test_without_a_verified_codec_the_nodes_fall_back_to_ordinary_messages(probe, monkeypatch):
     """runtime.JointStatePublisher / subscribe_joint_states when the codec failed its start-up check (e.g. an
     rmw with another data representation): JointState messages with the same content, same callback API."""
-    from omx_control.nodes import runtime
+    from omx_control.ros import runtime
     names = ["fa", "fb"]
     monkeypatch.setitem(runtime._WIRE_CHECKS, (tuple(names), ("effort",)), "forced failure")
     monkeypatch.setitem(runtime._WIRE_CHECKS, (tuple(names), FIELDS), "forced failure")
@@ -124,7 +124,7 @@ def test_messages_beyond_the_wire_limits_are_refused_before_they_are_parsed(case
     count past the limit: WireError naming the limit, at a cost that does not grow with the message (the
     parse stops at the first count or length beyond the limits)."""
     import time as _time
-    from omx_control.nodes.wire import MAX_MESSAGE_BYTES
+    from omx_control.ros.wire import MAX_MESSAGE_BYTES
     data = _oversized_cases()[case]
     with pytest.raises(WireError, match="at most"):
         JointStateWire(NAMES).decode(data)
@@ -139,7 +139,7 @@ def test_messages_beyond_the_wire_limits_are_refused_before_they_are_parsed(case
 def test_a_64_joint_message_with_256_byte_names_is_still_read():
     names = [f"{i:03d}" + "n" * 253 for i in range(64)]
     data = serialize_message(message(names, position=np.arange(64.0), velocity=np.ones(64), effort=np.zeros(64)))
-    from omx_control.nodes.wire import MAX_MESSAGE_BYTES
+    from omx_control.ros.wire import MAX_MESSAGE_BYTES
     assert len(data) <= MAX_MESSAGE_BYTES
     sample = parse(data)
     assert sample.name == names and np.array_equal(sample.position, np.arange(64.0))
@@ -164,7 +164,7 @@ class _FakeHandle:
 def _subscription(callback, newest_only, queue):
     from types import SimpleNamespace
 
-    from omx_control.nodes import runtime
+    from omx_control.ros import runtime
     sub = object.__new__(runtime.JointStateSubscription)
     sub.wire, sub.callback, sub.newest_only, sub.skipped, sub.taken = JointStateWire(NAMES), callback, newest_only, 0, 0
     sub.subscription = SimpleNamespace(handle=_FakeHandle(queue))
@@ -209,7 +209,7 @@ def test_float64_array_encode_reads_back_with_rclpy_exactly(n):
     """Issue 13: the controller's forward_effort command is the bytes rclpy.serialization writes for the same
     Float64MultiArray (empty layout, data_offset 0, the values bit-exact)."""
     from std_msgs.msg import Float64MultiArray
-    from omx_control.nodes.wire import Float64ArrayWire
+    from omx_control.ros.wire import Float64ArrayWire
     wire = Float64ArrayWire(n)
     assert wire.verify() is None
     values = RNG.standard_normal(n)
@@ -226,7 +226,7 @@ def test_float64_array_decode_of_any_message_matches_rclpy(case):
     """Whatever layout a publisher sets (ros2 topic pub, another controller), decode reads the same data as
     rclpy: the fixed-offset path for the layout we send, a full parse for dimensions with labels or another count."""
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-    from omx_control.nodes.wire import Float64ArrayWire
+    from omx_control.ros.wire import Float64ArrayWire
     values = {"plain": [0.1, -0.2, 0.3, 4.0], "dimensions": [1.0, 2.0, 3.0, 4.0], "other count": [1.0] * 5,
               "empty": []}[case]
     msg = Float64MultiArray(data=values)
@@ -245,13 +245,13 @@ def test_float64_array_decode_of_any_message_matches_rclpy(case):
                          ids=["empty", "header only", "truncated count", "1000 dimensions", "values past the end"])
 def test_float64_array_bytes_that_are_none_raise_wire_error(data):
     """Bytes that are no Float64MultiArray, or one beyond the limits, are refused (WireError), not misread."""
-    from omx_control.nodes.wire import Float64ArrayWire
+    from omx_control.ros.wire import Float64ArrayWire
     with pytest.raises(WireError):
         Float64ArrayWire(4).decode(data)
 
 
 def test_float64_array_beyond_the_value_limit_is_refused_before_it_is_read():
     from std_msgs.msg import Float64MultiArray
-    from omx_control.nodes.wire import MAX_JOINTS, Float64ArrayWire
+    from omx_control.ros.wire import MAX_JOINTS, Float64ArrayWire
     with pytest.raises(WireError, match="values: at most"):
         Float64ArrayWire(4).decode(serialize_message(Float64MultiArray(data=[0.0] * (MAX_JOINTS + 1))))

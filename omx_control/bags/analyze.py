@@ -132,10 +132,10 @@ def decode_joint_states(messages, deserialize) -> JointColumns:
     A recorded loop sends the same names, frame_id and field sizes in every message, so its messages have one
     length and differ only in the stamp and the float64 values: those are read for all of them at once as numpy
     views once every other byte, padding included, is checked equal to the first message's (`mcap_scan.gather`
-    lays them out as an (N, L) block). Any other message is parsed alone (omx_control.nodes.wire), or by
+    lays them out as an (N, L) block). Any other message is parsed alone (omx_control.ros.wire), or by
     `deserialize(bytes)` (rosbags) when it is in another representation. (rosbags' deserializer alone: ~10-40 µs
     a message here.)"""
-    from omx_control.nodes.wire import FIELDS, WireError, parse
+    from omx_control.ros.wire import FIELDS, WireError, parse
 
     if not isinstance(messages, mcap_scan.Messages):
         messages = mcap_scan.Messages.from_list(messages)

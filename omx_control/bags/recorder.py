@@ -24,7 +24,7 @@ import shutil
 import sys
 import time
 
-from omx_control.nodes import runtime  # first: covers Ctrl-C during the imports below
+from omx_control.ros import runtime  # first: covers Ctrl-C during the imports below
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node

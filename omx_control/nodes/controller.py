@@ -41,8 +41,8 @@ import math
 import sys
 import time
 
-from omx_control.nodes import runtime  # first: covers Ctrl-C during the imports below
-from omx_control.nodes.runtime import declare, stamp_to_ns
+from omx_control.ros import runtime  # first: covers Ctrl-C during the imports below
+from omx_control.ros.runtime import declare, stamp_to_ns
 
 import numpy as np
 import yaml
@@ -59,7 +59,7 @@ from omx_control.config import config_path
 from omx_control.errors import ConfigError
 from omx_control.joint_io import JointInputError, JointOrder
 from omx_control.model import load_robot
-from omx_control.nodes.wire import FIELDS, Float64ArrayWire, Sample
+from omx_control.ros.wire import FIELDS, Float64ArrayWire, Sample
 from omx_control.references import ReferenceSchedule
 from omx_control.timing import DelayHistogram
 

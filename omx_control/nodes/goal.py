@@ -21,8 +21,8 @@ import math
 import sys
 import time
 
-from omx_control.nodes import runtime  # first: covers Ctrl-C during the imports below
-from omx_control.nodes.runtime import joint_state, request_exit
+from omx_control.ros import runtime  # first: covers Ctrl-C during the imports below
+from omx_control.ros.runtime import joint_state, request_exit
 from omx_control.cli.args import OneLineParser
 
 import numpy as np

@@ -30,7 +30,7 @@ import numpy as np
 
 from conftest import BIN, REPO, Probe, Proc
 
-from omx_control.nodes.wire import JointStateWire
+from omx_control.ros.wire import JointStateWire
 
 NAMES = ["joint1", "joint2", "joint3", "joint4"]
 # rad: seed 000's π/4 goal pose (gravity loads joints 2-4) and a move of 0.3-0.5 rad per joint from it; the
@@ -231,7 +231,7 @@ class RealtimeLoop:
 
     # ------------------------------------------------------------------ acting
     def goal(self, q):
-        from omx_control.nodes.runtime import joint_state
+        from omx_control.ros.runtime import joint_state
         assert self.probe.wait_for_subscribers(self.goal_pub, timeout=30.0), self.logs()
         t = self.now_ns()
         self.goal_pub.publish(joint_state(NAMES, 0, position=np.asarray(q, dtype=float)))

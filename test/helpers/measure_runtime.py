@@ -46,7 +46,7 @@ def main() -> int:
 
     from sensor_msgs.msg import JointState
 
-    from omx_control.nodes import runtime
+    from omx_control.ros import runtime
 
     env = dict(os.environ, PYTHONUNBUFFERED="1", SAMPLE_NODE_EXECUTOR=opts.executor,
                PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))

@@ -1,4 +1,4 @@
-"""A tiny node exercising omx_control.nodes.runtime, run as ``sys.executable test/helpers/sample_node.py``
+"""A tiny node exercising omx_control.ros.runtime, run as ``sys.executable test/helpers/sample_node.py``
 (with the repository on PYTHONPATH, as the ``launch`` fixture does).
 
 Echo: every ``ping`` JointState (names must be ``names``) is answered on ``pong`` with
@@ -19,13 +19,13 @@ Parameters (all with descriptors):
     exit_spins   int >= 0                 request_exit(exit_code) from on_spin after this many spins
                                           (0: never); prints "sample_node: spins N" then
 """
-import omx_control.nodes  # first: start-up signal cover (needs the repo on sys.path)
+import omx_control.ros  # first: start-up signal cover (needs the repo on sys.path)
 print("sample_node: covered", flush=True)   # marker: signals from here on must be quiet
 
 import sys  # noqa: E402
 import time  # noqa: E402
 
-from omx_control.nodes import runtime  # noqa: E402  (rclpy, numpy: ~0.2-0.3 s)
+from omx_control.ros import runtime  # noqa: E402  (rclpy, numpy: ~0.2-0.3 s)
 from omx_control.errors import ConfigError  # noqa: E402
 from omx_control.joint_io import JointInputError, JointOrder  # noqa: E402
 

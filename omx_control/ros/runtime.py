@@ -2,8 +2,8 @@
 
 What a node module uses:
 
-    from omx_control.nodes import runtime          # first import: covers Ctrl-C during start-up
-    from omx_control.nodes.runtime import run_node, declare, joint_state, SENSOR_QOS
+    from omx_control.ros import runtime          # first import: covers Ctrl-C during start-up
+    from omx_control.ros.runtime import run_node, declare, joint_state, SENSOR_QOS
 
     class Driver(Node):
         NODE_NAME = "omx_driver"                    # used in the one-line error if __init__ fails
@@ -32,7 +32,7 @@ Contents:
 - `SENSOR_QOS`, `COMMAND_QOS` (reliable, depth 100), `LATCHED_QOS` (goal publishers),
   `GOAL_QOS` (goal subscribers: matches volatile and latched publishers).
 
-Signals: importing the `omx_control.nodes` package (so this module too) installs start-up handlers for
+Signals: importing the `omx_control.ros` package (so this module too) installs start-up handlers for
 SIGINT/SIGTERM that raise `StartupInterrupt` (a KeyboardInterrupt, so pytest and plain scripts still
 stop as usual); an uncaught StartupInterrupt ends the process with status 0 and no traceback.
 While `run_node` spins, the handlers only set a flag (checked between spin_once calls, so a stop
@@ -52,7 +52,7 @@ import numpy as np
 
 from omx_control.errors import ConfigError
 
-from omx_control.nodes import (  # noqa: E402  (start-up handlers are installed by the package)
+from omx_control.ros import (  # noqa: E402  (start-up handlers are installed by the package)
     StartupInterrupt, _STARTING, _SPINNING, _STOPPING, _state, install_startup_handlers)
 
 # --------------------------------------------------------------------------- rclpy imports
@@ -71,7 +71,7 @@ from rclpy.qos import (  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from omx_control.nodes.wire import (  # noqa: E402
+from omx_control.ros.wire import (  # noqa: E402
     FIELDS, MAX_JOINTS, MAX_MESSAGE_BYTES, JointStateWire, OtherRepresentation, Sample, WireError, check_limits,
     header_sequence_count, known_representation)
 
