@@ -214,6 +214,32 @@ def split_delay(delay):
     return whole, delay - whole
 
 
+def delayed_loop(a_d, b_now, gain, whole, b_late=None):
+    """The loop matrix of `loop_spectral_radius` (see there) from the discretised plant a_d (..., 2n, 2n), the
+    input matrices b_now (..., 2n, n) (u_{k−D} over the period, or its last (1 − d)·T) and b_late (u_{k−D−1} over
+    the first d·T, or None), the gain K (..., n, 2n) of u_k = −K x_k and the whole delay D; leading axes broadcast
+    (poses, gain sets). State (x_k, u_{k−1}, …, u_{k−L}), L = D + (b_late is not None); block column 1 + j holds
+    u_{k−j}."""
+    n = gain.shape[-2]
+    if whole == 0 and b_late is None:
+        return a_d - b_now @ gain
+    held = whole + (b_late is not None)
+    size = 2 * n + held * n
+    shape = np.broadcast_shapes(a_d.shape[:-2], b_now.shape[:-2], gain.shape[:-2])
+    loop = np.zeros(shape + (size, size))
+    if whole == 0:
+        loop[..., :2 * n, :2 * n] = a_d - b_now @ gain
+    else:
+        loop[..., :2 * n, :2 * n] = a_d
+        loop[..., :2 * n, 2 * n + (whole - 1) * n:2 * n + whole * n] = b_now
+    if b_late is not None:
+        loop[..., :2 * n, 2 * n + whole * n:] = b_late
+    loop[..., 2 * n:3 * n, :2 * n] = -gain                           # u_k = −K x_k
+    for j in range(1, held):                                          # u_{k−j} moves down one slot
+        loop[..., 2 * n + j * n:3 * n + j * n, 2 * n + (j - 1) * n:2 * n + j * n] = np.eye(n)
+    return loop
+
+
 def loop_spectral_radius(robot, q, kp, kd, period, law="pdgc", delay=0.0):
     """Spectral radius of the exact ZOH discretisation of the closed loop linearised at pose q.
 
@@ -256,23 +282,7 @@ def loop_spectral_radius(robot, q, kp, kd, period, law="pdgc", delay=0.0):
         a_1, b_1 = _zoh(a_c, b_c, fraction * period)
         a_2, b_now = _zoh(a_c, b_c, (1.0 - fraction) * period)
         a_d, b_late = a_2 @ a_1, a_2 @ b_1            # b_late: u_{k−D−1} over the first d·T
-    if whole == 0 and b_late is None:
-        loop = a_d - b_now @ gain
-    else:
-        # state (x_k, u_{k−1}, …, u_{k−L}); block column 1 + j holds u_{k−j}
-        held = whole + (b_late is not None)
-        size = 2 * n + held * n
-        loop = np.zeros((count, size, size))
-        if whole == 0:
-            loop[:, :2 * n, :2 * n] = a_d - b_now @ gain
-        else:
-            loop[:, :2 * n, :2 * n] = a_d
-            loop[:, :2 * n, 2 * n + (whole - 1) * n:2 * n + whole * n] = b_now
-        if b_late is not None:
-            loop[:, :2 * n, 2 * n + whole * n:] = b_late
-        loop[:, 2 * n:3 * n, :2 * n] = -gain                          # u_k = −K x_k
-        for j in range(1, held):                                     # u_{k−j} moves down one slot
-            loop[:, 2 * n + j * n:3 * n + j * n, 2 * n + (j - 1) * n:2 * n + j * n] = np.eye(n)
+    loop = delayed_loop(a_d, b_now, gain, whole, b_late)
     radius = np.abs(np.linalg.eigvals(loop)).max(axis=-1)
     return float(radius[0]) if q.ndim == 1 else radius.reshape(q.shape[:-1])
 

@@ -14,6 +14,7 @@ import pytest
 import yaml
 
 from omx_control import laws, metrics
+from omx_control.config import config_path
 from omx_control.model import load_robot
 from omx_control.tuner import ga, report
 from omx_control.tuner.cli import main as tuner_main
@@ -368,6 +369,73 @@ def test_tuned_ise_yaml_on_driver_and_controller_gives_the_predicted_indices_wit
         assert got[key] == pytest.approx(predicted[key], rel=0.02), (key, got[key], predicted[key])
     print("tuned ISE on the nodes:", {k: round(float(got[k]), 5) for k in ("IAE", "ISE", "ITAE", "ITSE")},
           "predicted:", {k: round(predicted[k], 5) for k in ("IAE", "ISE", "ITAE", "ITSE")})
+
+
+@pytest.mark.parametrize("delay", [1, 2])
+def test_command_delay_in_the_fast_kernel_matches_the_plant_engine(delay):
+    """`--delay D` (StepTask.delay_periods): the command of sample k acts over period k + D, the law's holding
+    torque at q0 before the first one (the loop under ros2_control acts one period late). The fused kernel equals
+    the plant engine (Plant, RK4 at 20 kHz, the numpy law, a queue of D commands) within 0.5 % on the five Table III
+    sets at 4 kHz (measured 0.04 % at D = 2 on the ISE set); the delay costs (ISE 0.1230 -> 0.1236 -> 0.1246), and
+    D = 0 is the kernel without a queue."""
+    from dataclasses import replace
+    task = replace(TASK, delay_periods=delay)
+    fast = FastRollout(task)(KP, KD).indices
+    ref = plant_rollout(task, KP, KD, substeps=5).indices
+    for key in ("IAE", "ISE", "ITAE", "ITSE"):
+        assert fast[key] == pytest.approx(ref[key], rel=5e-3), key
+    none = FastRollout(TASK)(KP, KD).indices
+    assert np.all(fast["ISE"] > none["ISE"])
+    assert fast["ISE"][1] == pytest.approx({1: 0.12362, 2: 0.12457}[delay], rel=1e-3)
+
+
+def test_command_delay_is_refused_outside_0_to_10_whole_periods():
+    from dataclasses import replace
+    from omx_control.tuner.rollout import check_task
+    for bad in (-1, 11, 0.5):
+        with pytest.raises(ValueError, match="delay must be a whole number of periods"):
+            check_task(replace(TASK, delay_periods=bad))
+
+
+def test_population_sample_rate_check_with_delay_equals_stability_loop_spectral_radius():
+    """With --delay D the GA's constraint is the controller's check with commands D periods late
+    (stability.loop_spectral_radius(delay=D), the augmented loop of stability.delayed_loop): equal to 1e-12 at
+    100 Hz, D = 1 (ROBOTIS' ros2_control rate), where every Table III set is unstable."""
+    from omx_control import stability
+    from omx_control.tuner.constraints import SampledLoopCheck
+    from dataclasses import replace
+    task = replace(TASK, rate_hz=100.0, delay_periods=1)
+    check = SampledLoopCheck(task)
+    kps, kds = np.vstack([KP, 0.05 * KP]), np.vstack([KD, 0.02 * KD])
+    got = check.radius(kps, kds)
+    for i, (kp, kd) in enumerate(zip(kps, kds)):
+        ref = max(stability.loop_spectral_radius(ROBOT, q, kp, kd, 1e-2, delay=1) for q in check.poses)
+        assert got[i] == pytest.approx(ref, rel=1e-12, abs=1e-12)
+    assert np.all(got[:5] > 1.0)
+
+
+def test_stable_everywhere_constraint_is_the_max_over_the_step_and_the_workspace_grid():
+    """--stable-everywhere: the constraint is max ρ over the step's poses and a 9³ grid of joints 2-4 over their
+    limits (joint 1 at 0: it changes neither B nor ∂G/∂q), the grid evaluated for the sets that pass on the step:
+    equal to stability.loop_spectral_radius over those poses (1e-12) at 100 Hz with one period of delay; the shipped
+    tuned_ise_100hz.yaml passes there, a set stable only along the step does not."""
+    from omx_control import stability
+    from omx_control.tuner.constraints import SampledLoopCheck, workspace_poses
+    from dataclasses import replace
+    task = replace(TASK, rate_hz=100.0, delay_periods=1)
+    everywhere, step_only = SampledLoopCheck(task, everywhere=True), SampledLoopCheck(task)
+    shipped = report.read_gains(config_path("gains", "tuned_ise_100hz.yaml"))
+    # a --delay 1 tune without the grid (kp scaled by 0.9 from it: ρ 0.997 along the step, 1.41 elsewhere)
+    along = (0.9 * np.array([0.7645, 4.4463, 0.0809, 0.1613]), np.array([0.0644, 0.0726, 0.0489, 0.0104]))
+    kps, kds = np.vstack([shipped[0], along[0], KP[0]]), np.vstack([shipped[1], along[1], KD[0]])
+    got, step = everywhere.radius(kps, kds), step_only.radius(kps, kds)
+    poses = np.vstack([everywhere.poses, workspace_poses(ROBOT)])
+    assert len(poses) == 5 + 729
+    for i in range(2):
+        ref = stability.loop_spectral_radius(ROBOT, poses, kps[i], kds[i], 1e-2, delay=1).max()
+        assert got[i] == pytest.approx(ref, rel=1e-12)
+    assert got[0] < 1.0 and step[1] < 1.0 <= got[1]
+    assert got[2] == step[2] > 1.0                               # Table III: fails on the step, grid not needed
 
 
 def test_population_sample_rate_check_equals_stability_loop_spectral_radius():

@@ -43,7 +43,7 @@ def check_gains(task, kp, kd, rate_hz, current_q=None):
     if current_q is not None and current_q.shape == q0.shape:
         poses["current"] = current_q
     for name, q in poses.items():
-        check = stability.check_sample_rate(robot, q, kp, kd, rate_hz, law=task.law)
+        check = stability.check_sample_rate(robot, q, kp, kd, rate_hz, law=task.law, delay=task.delay_periods)
         if not check.stable:
             return False, f"at the {name} pose: {check.message(robot.joint_names)}"
     return True, f"stable at {rate_hz:.0f} Hz at the {', '.join(poses)} poses"

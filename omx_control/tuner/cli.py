@@ -83,6 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--law", default="pdgc", help="control law (pdgc | pd_desired_gravity | pd; default pdgc)")
     p.add_argument("--robot", default="omx_x", help="robot config name or YAML path (default omx_x)")
     p.add_argument("--torque-limit", type=_positive_float, default=4.0, help="|u| bound in N·m (default 4.0)")
+    p.add_argument("--delay", type=_count(0), default=0, metavar="PERIODS",
+                   help="whole periods between a sample and the period its command acts in (default 0: the "
+                        "lockstep driver; 1: ros2_control's read/update/write at --rate, e.g. ROBOTIS' 100 Hz)")
     p.add_argument("--bounds-kp", type=_positive_float, nargs=2, metavar=("LO", "HI"),
                    default=DEFAULT_BOUNDS_KP, help=f"kp search range N·m/rad (default {DEFAULT_BOUNDS_KP})")
     p.add_argument("--bounds-kd", type=_positive_float, nargs=2, metavar=("LO", "HI"),
@@ -102,6 +105,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="roll the population out on a Dask distributed cluster: a scheduler address "
                         "(tcp://host:8786) or local:N (N worker processes here); same gains as a local run "
                         "for the same seed; needs pip install '.[cluster]'")
+    p.add_argument("--stable-everywhere", action="store_true",
+                   help="the sample-rate constraint (with --delay) at every pose of a 9^3 grid over the joint limits, "
+                        "not only along the step: for gains that run a whole arm (e.g. the real one at 100 Hz)")
     p.add_argument("--no-stability-check", action="store_true",
                    help="do not refuse gain sets that fail the controller's sample-rate check at --rate")
     p.add_argument("--output", type=Path, help="gain YAML (default tuned_<criterion>.yaml); sidecar FILE.json")
@@ -135,12 +141,18 @@ def stability_record(task, kp, kd) -> dict:
     robot = load_robot(task.robot)
     q0 = np.asarray(task.q0, dtype=float)
     poses = {"start": q0, "mid": 0.5 * (q0 + task.goal), "goal": task.goal}
-    checks = {name: stability.check_sample_rate(robot, q, kp, kd, task.rate_hz, law=task.law)
+    checks = {name: stability.check_sample_rate(robot, q, kp, kd, task.rate_hz, law=task.law,
+                                                delay=task.delay_periods)
               for name, q in poses.items()}
+    from .constraints import workspace_poses
+    grid = stability.loop_spectral_radius(robot, workspace_poses(robot), kp, kd, 1.0 / task.rate_hz, law=task.law,
+                                          delay=task.delay_periods)
     return {"stable": all(c.stable for c in checks.values()),
             "max_spectral_radius": max(c.spectral_radius for c in checks.values()),
             "poses": {name: {"stable": c.stable, "spectral_radius": c.spectral_radius,
-                             "message": c.message(robot.joint_names)} for name, c in checks.items()}}
+                             "message": c.message(robot.joint_names)} for name, c in checks.items()},
+            "workspace": {"poses": int(grid.size), "unstable_poses": int(np.count_nonzero(grid >= 1.0)),
+                          "max_spectral_radius": float(grid.max())}}
 
 
 def evaluate_gains(cost_fn, kp, kd, record=False):
@@ -218,7 +230,7 @@ def _run(args) -> int:
 
     task = StepTask(robot=args.robot, rate_hz=args.rate, duration_s=args.duration, step_rad=args.step,
                     torque_limit_nm=args.torque_limit, law=args.law, motor_model=args.motor_model,
-                    quantize=args.quantize)
+                    quantize=args.quantize, delay_periods=args.delay)
     try:
         check_task(task)
     except (ValueError, ConfigError) as err:
@@ -227,7 +239,8 @@ def _run(args) -> int:
                                  rho=args.rho, bounds_kp=tuple(args.bounds_kp), bounds_kd=tuple(args.bounds_kd),
                                  algorithm=args.algorithm, payloads=tuple(args.payload),
                                  integrator=args.integrator, threads=args.threads,
-                                 stability_constraint=not args.no_stability_check, cluster=args.cluster)
+                                 stability_constraint=not args.no_stability_check, cluster=args.cluster,
+                                 stable_everywhere=args.stable_everywhere)
     try:
         ga.check_settings(replace(settings, criterion=args.criterion or "ise"))
     except ValueError as err:

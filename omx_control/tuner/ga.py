@@ -66,6 +66,7 @@ class TuningSettings:
     early_abort: bool = True
     stability_constraint: bool = True
     cluster: str | None = None      # Dask scheduler address or local:N (tuner/cluster.py); None: this process
+    stable_everywhere: bool = False  # the sample-rate constraint over the whole workspace, not only the step
 
 
 def check_settings(s: TuningSettings) -> None:
@@ -115,7 +116,7 @@ class CostFunction:
         self.check = None
         if settings.stability_constraint:
             from .constraints import SampledLoopCheck
-            self.check = SampledLoopCheck(task)
+            self.check = SampledLoopCheck(task, everywhere=settings.stable_everywhere)
         self.last_scenarios = None
 
     def close(self) -> None:

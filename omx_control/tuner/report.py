@@ -77,11 +77,13 @@ def summary(result, task, indices: dict, scenarios: dict, stability: dict, paper
                "seed": s.seed, "rho": s.rho, "bounds_kp": list(s.bounds_kp), "bounds_kd": list(s.bounds_kd),
                "evaluations": int(result.evaluations), "stopped_early": int(result.aborted),
                "refused_unstable": int(result.unstable), "stability_constraint": s.stability_constraint,
+               "stable_everywhere": s.stable_everywhere,
                "elapsed_s": round(result.elapsed_s, 3)},
         "plant": {"robot": task.robot, "rate_hz": task.rate_hz, "duration_s": task.duration_s,
                   "step_rad": task.step_rad, "goal_rad": [float(v) for v in task.goal],
                   "torque_limit_nm": task.torque_limit_nm, "law": task.law, "motor_model": task.motor_model,
-                  "quantize": task.quantize, "payloads_kg": list(s.payloads), "integrator": s.integrator},
+                  "quantize": task.quantize, "payloads_kg": list(s.payloads), "integrator": s.integrator,
+                  "delay_periods": int(task.delay_periods)},
         "stability": stability,
         "paper_table3": paper,
         "history": [float(v) for v in result.history],
@@ -109,16 +111,22 @@ def write_gain_yaml(path, record: dict) -> None:
         f"{np.round(plant['goal_rad'], 6).tolist()}"
         f", t_f {plant['duration_s']} s, rate {plant['rate_hz']:g} Hz (ZOH), |u| <= {plant['torque_limit_nm']} N·m, "
         f"law {plant['law']}, motor {plant['motor_model']}, quantize {plant['quantize']}, payload(s) "
-        f"{plant['payloads_kg']} kg, integrator {plant['integrator']}",
+        f"{plant['payloads_kg']} kg, integrator {plant['integrator']}, commands act "
+        f"{plant.get('delay_periods', 0)} period(s) after their sample",
     ]
     if len(record["scenarios"]) > 1:
         lines.append("# worst-case cost over payloads: " + ", ".join(f"{k} kg: {_fmt(v)}" for k, v in
                                                                       record["scenarios"].items()))
     st = record["stability"]
     if st:
-        lines.append(f"# sample-rate check at {plant['rate_hz']:g} Hz (omx_control.stability, start/mid/goal "
-                     f"poses): {'stable' if st['stable'] else 'UNSTABLE'}, max spectral radius "
+        lines.append(f"# sample-rate check at {plant['rate_hz']:g} Hz with {plant.get('delay_periods', 0)} period(s) "
+                     f"of delay (omx_control.stability, start/mid/goal poses): "
+                     f"{'stable' if st['stable'] else 'UNSTABLE'}, max spectral radius "
                      f"{st['max_spectral_radius']:.4f}")
+        if st.get("workspace"):
+            w = st["workspace"]
+            lines.append(f"# over the workspace ({w['poses']} poses of joints 2-4 over their limits): "
+                         f"{w['unstable_poses']} unstable, max spectral radius {w['max_spectral_radius']:.4f}")
     if record.get("paper_table3"):
         p = record["paper_table3"]
         lines.append(f"# Table III gains on the same plant: cost {_fmt(p['cost'])} (tuned/paper "

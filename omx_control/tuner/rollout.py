@@ -131,8 +131,13 @@ ABORT_EVERY = 16
 @nb.njit(**_JIT)
 def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, law_code, torque_limit, kt, i_limit,
            lsb, pos_res, vel_res, quantize, lower, upper, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
-           mismatch, mass_c, com_c, inertia_c, out, rec_q, rec_dq, rec_u, record, abort_index, abort_above):
+           mismatch, mass_c, com_c, inertia_c, out, rec_q, rec_dq, rec_u, record, abort_index, abort_above, delay,
+           tau_hold):
     """Rollouts of arms lo_arm..hi_arm-1 in one chunk of `width` lanes.
+
+    Command delay: the joint torque of sample k acts over period k + delay (whole periods; `delay` 0 is the
+    lockstep loop); before the first one arrives, tau_hold (n,) (the law's holding torque at q0) acts, as the
+    command in force before the step.
 
     Early abort (exact for the GA's elitist survival): with abort_index >= 0, an arm whose running integral of
     index abort_index (a lower bound of its final value: every integrand is >= 0) exceeds abort_above[arm] stops;
@@ -154,6 +159,12 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
     qp, dqp = np.empty((n, width)), np.empty((n, width))
     k1, k2 = np.empty((n, width)), np.empty((n, width))
     u, tau, glaw = np.zeros((n, width)), np.empty((n, width)), np.empty((n, width))
+    ring = np.empty((delay + 1, n, width))            # delay > 0: τ of the last delay + 1 samples, by k % (delay+1)
+    for j in range(delay + 1):
+        for i in range(n):
+            for l in range(width):
+                ring[j, i, l] = tau_hold[i]
+    acting = tau
     de_prev, de_cur = np.zeros((n, width)), np.zeros((n, width))
     # what the controller sees (and the indices are computed on): the state, or its quantized report
     qr, dqr = (np.empty((n, width)), np.empty((n, width))) if quantize else (q, dq)
@@ -187,6 +198,12 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
                     if l != act:
                         _swap_lanes(l, act, (q, dq, kpl, kdl, de_prev, de_cur, gw),
                                     (s_iae, s_ise, s_itae, s_itse, s_l, s_lde, bad, arm), db, bw)
+                        if delay > 0:
+                            for j in range(delay + 1):
+                                for i in range(n):
+                                    held = ring[j, i, l]
+                                    ring[j, i, l] = ring[j, i, act]
+                                    ring[j, i, act] = held
                     continue        # lane l now holds another arm
                 l += 1
             if act == 0:
@@ -217,6 +234,12 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
             for i in range(n):
                 for l in range(L):
                     tau[i, l] = ideal_joint_torque(u[i, l] / kt[i], kt[i], i_limit[i], lsb, quantize)
+            if delay > 0:       # τ_k waits: the one acting now is τ_{k−delay} ((k + 1) ≡ k − delay mod delay + 1)
+                newest = ring[k % (delay + 1)]
+                for i in range(n):
+                    for l in range(L):
+                        newest[i, l] = tau[i, l]
+                acting = ring[(k + 1) % (delay + 1)]
         # indices at sample k (e = θd − θ, ė = −θ̇); ë of sample k−1 by np.gradient's formulas
         weight = 0.5 if (k == 0 or k == steps) else 1.0
         tk = k * h
@@ -276,7 +299,7 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
         if k == steps:
             break
         # one step over the period with τ_k held: k1 at the sample (B, C, G from above), k2 after the predictor
-        _accel(lanes, ws, tau, dq, k1)
+        _accel(lanes, ws, acting, dq, k1)
         if integrator == HEUN:
             for i in range(n):
                 for l in range(L):
@@ -289,7 +312,7 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
                     qp[i, l] = min(max(qn, lower[i]), upper[i])
                     dqp[i, l] = dq[i, l] + h * k1[i, l]
         _bcg(lanes, ws, qp, dqp, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity)
-        _accel(lanes, ws, tau, dqp, k2)
+        _accel(lanes, ws, acting, dqp, k2)
         for i in range(n):
             for l in range(L):
                 if integrator == HEUN:
@@ -325,20 +348,35 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
 def rollout_kernel(integrator, kp, kd, q0, qd, g_qd, h, steps, law_code, torque_limit, kt, i_limit, lsb, pos_res,
                    vel_res, quantize,
                    lower, upper, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, mismatch, mass_c, com_c,
-                   inertia_c, chunks, width, out, rec_q, rec_dq, rec_u, record, abort_index, abort_above):
+                   inertia_c, chunks, width, out, rec_q, rec_dq, rec_u, record, abort_index, abort_above, delay,
+                   tau_hold):
     """All rollouts of a population (kp, kd (P, n)) split into `chunks` chunks of `width` lanes on numba's
     threads; indices into out (P, 8) (INDEX_NAMES, then the aborted flag), and with `record` θ and u into
-    rec_q, rec_u (P, N+1, n). abort_index/abort_above: see `_chunk`."""
+    rec_q, rec_u (P, N+1, n). abort_index/abort_above, delay/tau_hold: see `_chunk`."""
     num = kp.shape[0]
     for c in nb.prange(chunks):
         lo_arm = c * width
         hi_arm = min(num, lo_arm + width)
         _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, law_code, torque_limit, kt,
                i_limit, lsb, pos_res, vel_res, quantize, lower, upper, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
-               mismatch, mass_c, com_c, inertia_c, out, rec_q, rec_dq, rec_u, record, abort_index, abort_above)
+               mismatch, mass_c, com_c, inertia_c, out, rec_q, rec_dq, rec_u, record, abort_index, abort_above,
+               delay, tau_hold)
 
 
 # --------------------------------------------------------------------------------------------- the Python face
+MAX_DELAY_PERIODS = 10
+"""Largest command delay a task simulates (the controller's fallback gains are verified up to 10 periods)."""
+
+
+def holding_torque(task, robot) -> np.ndarray:
+    """(n,) N·m: the task's law at rest at q0 with θd = q0, saturated — the command in force before the step (what a
+    delayed loop applies until the step's first command acts)."""
+    q0 = np.asarray(task.q0, dtype=float)
+    zero = np.zeros_like(q0)
+    return laws.control_torque(task.law, robot, q0, zero, q0, zero, zero, zero, zero, task.torque_limit_nm)
+
+
+
 @dataclass(frozen=True)
 class StepTask:
     """What a rollout simulates: seed 000's π/4 step by default (DESIGN §7, issue 8).
@@ -346,6 +384,9 @@ class StepTask:
     rate_hz: control rate (ZOH); duration_s: t_f; step_rad: the step (added to q0 on every joint in DH angles,
     i.e. (s, −s, −s, −s) in URDF angles for the OM-X); torque_limit_nm: |u| bound; law: a SET_POINT_LAWS name;
     payload_kg: point mass at the end effector of the *plant* (the controller keeps the nominal model);
+    delay_periods: whole periods between a sample and the period its command acts in (0: the lockstep driver; 1:
+    ros2_control's read → update → write cycle, the command of one update written at the next; the law's holding
+    torque at q0 acts until the first one does);
     motor_model: the servo's (`ideal` on the fast engine; `dc_motor` runs the plant engine); quantize: the
     driver's `quantize` — the controller and the indices see the servo's reports (4096 pulses/rev, 0.229 rpm),
     goal currents in 2.69 mA LSB."""
@@ -361,6 +402,7 @@ class StepTask:
     quantize: bool = False
     servo: str = "xm430_w350"
     q0: tuple = field(default=(0.0, 0.0, 0.0, 0.0))
+    delay_periods: int = 0
 
     @property
     def steps(self) -> int:
@@ -390,6 +432,8 @@ def check_task(task: StepTask) -> None:
         raise ValueError(f"torque limit must be > 0 N·m, got {task.torque_limit_nm}")
     if not (math.isfinite(task.payload_kg) and task.payload_kg >= 0):
         raise ValueError(f"payload must be >= 0 kg, got {task.payload_kg}")
+    if not (isinstance(task.delay_periods, (int, np.integer)) and 0 <= task.delay_periods <= MAX_DELAY_PERIODS):
+        raise ValueError(f"delay must be a whole number of periods 0..{MAX_DELAY_PERIODS}, got {task.delay_periods}")
     robot = load_robot(task.robot)
     if robot.n != 4 or robot.chain_map is not None:
         raise ValueError(f"robot {robot.name!r}: the tuner's step is defined for the 4-joint OM-X chain")
@@ -444,6 +488,9 @@ class FastRollout:
         self._nominal = (cn.mass, cn.com, cn.inertia)
         self.lower = np.ascontiguousarray(self.plant_robot.lower, dtype=float)
         self.upper = np.ascontiguousarray(self.plant_robot.upper, dtype=float)
+        hold = holding_torque(task, nominal)              # the goal current's servo path, as in the kernel
+        self.tau_hold = np.ascontiguousarray([ideal_joint_torque(hold[i] / self.kt[i], self.kt[i], self.i_limit[i],
+                                                                 self.lsb, bool(task.quantize)) for i in range(n)])
 
     def __call__(self, kp, kd, record: bool = False, abort_index: str | None = None,
                  abort_above=None) -> Rollouts:
@@ -473,7 +520,8 @@ class FastRollout:
         rollout_kernel(INTEGRATORS[self.integrator], kp, kd, self.q0, self.qd, self.g_qd, 1.0 / task.rate_hz,
                        steps, laws.SET_POINT_LAWS[task.law], self.torque_limit, self.kt, self.i_limit, self.lsb,
                        self.pos_res, self.vel_res, bool(task.quantize), self.lower, self.upper, *self._chain, bool(task.payload_kg),
-                       *self._nominal, chunks, width, out, rec_q, rec_dq, rec_u, bool(record), code, above)
+                       *self._nominal, chunks, width, out, rec_q, rec_dq, rec_u, bool(record), code, above,
+                       int(task.delay_periods), self.tau_hold)
         indices = {name: out[:, j].copy() for j, name in enumerate(INDEX_NAMES)}
         indices["aborted"] = out[:, len(INDEX_NAMES)] != 0.0
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -503,6 +551,7 @@ def plant_rollout(task: StepTask, kp, kd, substeps: int = 1, record: bool = Fals
     steps = task.steps
     qs, dqs, us = np.empty((steps + 1, num, n)), np.empty((steps + 1, num, n)), np.zeros((steps + 1, num, n))
     limit = task.torque_limit_nm
+    pending = [np.broadcast_to(holding_torque(task, nominal), (num, n))] * task.delay_periods   # commands on the way
     for k in range(steps + 1):
         q, dq, _current, _effort = plant.report()      # what the driver publishes (quantized with quantize)
         qs[k], dqs[k] = q, dq
@@ -510,7 +559,8 @@ def plant_rollout(task: StepTask, kp, kd, substeps: int = 1, record: bool = Fals
             break
         u = laws.saturate(law(nominal, q, dq, qd, zero, zero, kp, kd), limit)
         us[k] = u
-        plant.step(u / servos.torque_constant)
+        pending.append(u)
+        plant.step(pending.pop(0) / servos.torque_constant)
     us[steps] = us[steps - 1]
     t = task.times()
     e = np.moveaxis(task.goal - qs, 0, 1)
