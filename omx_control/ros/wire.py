@@ -86,10 +86,9 @@ def _align(offset: int, size: int) -> int:
     return offset + (-(offset - _ORIGIN)) % size
 
 
-def parse(data) -> Sample:
-    """Any serialized JointState within the size limits (names, frame_id and fields of any length up to them) ->
-    Sample. WireError if the bytes are not one (wrong header, truncated, counts past the end) or exceed a limit
-    (checked before the part beyond it is read); OtherRepresentation for another encapsulation."""
+def _check_envelope(data, what: str) -> None:
+    """The size limit and the encapsulation header of a message: WireError (oversized, or not CDR at all) or
+    OtherRepresentation (CDR in another representation, which rclpy may still read)."""
     size = len(data)
     if size > MAX_MESSAGE_BYTES:
         raise WireError(f"oversized message: {size} bytes, at most {MAX_MESSAGE_BYTES} read")
@@ -97,7 +96,14 @@ def parse(data) -> Sample:
         head = bytes(data[:4]).hex()
         if bytes(data[:2]) in _OTHER_REPRESENTATIONS and size > 4:
             raise OtherRepresentation(f"encapsulation {head}: expected CDR little endian ({ENCAPSULATION.hex()})")
-        raise WireError(f"{size} bytes starting {head or '(none)'}: not a serialized JointState")
+        raise WireError(f"{size} bytes starting {head or '(none)'}: not a serialized {what}")
+
+
+def parse(data) -> Sample:
+    """Any serialized JointState within the size limits (names, frame_id and fields of any length up to them) ->
+    Sample. WireError if the bytes are not one (wrong header, truncated, counts past the end) or exceed a limit
+    (checked before the part beyond it is read); OtherRepresentation for another encapsulation."""
+    _check_envelope(data, "JointState")
     try:
         sec, nanosec = _STAMP.unpack_from(data, 4)
         (length,) = _U32.unpack_from(data, 12)
@@ -356,14 +362,8 @@ def parse_float64_array(data) -> np.ndarray:
     """Any serialized std_msgs/Float64MultiArray within the limits -> its data as a read-only float64 view.
     WireError if the bytes are not one or exceed a limit (checked before the part beyond it is read);
     OtherRepresentation for another encapsulation."""
+    _check_envelope(data, "Float64MultiArray")
     size = len(data)
-    if size > MAX_MESSAGE_BYTES:
-        raise WireError(f"oversized message: {size} bytes, at most {MAX_MESSAGE_BYTES} read")
-    if data[:2] != ENCAPSULATION[:2]:
-        head = bytes(data[:4]).hex()
-        if bytes(data[:2]) in _OTHER_REPRESENTATIONS and size > 4:
-            raise OtherRepresentation(f"encapsulation {head}: expected CDR little endian ({ENCAPSULATION.hex()})")
-        raise WireError(f"{size} bytes starting {head or '(none)'}: not a serialized Float64MultiArray")
     try:
         (dims,) = _U32.unpack_from(data, 4)
         if dims > MAX_DIMENSIONS:

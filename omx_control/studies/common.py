@@ -46,3 +46,12 @@ def format_table(header: list[str], rows: list[list], widths: list[int] | None =
     widths = widths or [max(len(h), *(len(r[i]) for r in cells)) for i, h in enumerate(header)]
     fmt = "  ".join(f"{{:>{w}}}" for w in widths)
     return "\n".join([fmt.format(*header), fmt.format(*["-" * w for w in widths])] + [fmt.format(*r) for r in cells])
+
+
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (files only: studies run headless, in CI too)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt

@@ -43,7 +43,7 @@ import numpy as np
 from ..laws import pd_desired_gravity_voltage
 from ..model import load_robot
 from ..model.gain_bounds import gravity_bounds
-from .common import Check, StudyResult, format_table
+from .common import Check, StudyResult, format_table, pyplot
 
 ROBOT = "pelican"
 MOTORS = "pelican_motors"
@@ -273,14 +273,6 @@ def _save_csv(path: Path, run: Run, labels, qd) -> Path:
     return path
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
 # ------------------------------------------------------------------------------------------------ pelican
 def run_pelican(output_dir: Path, duration_s: float = 5.0, rate_hz: float = 1000.0, substeps: int = 4,
                 plot: bool = True) -> StudyResult:
@@ -378,7 +370,7 @@ def run_pelican(output_dir: Path, duration_s: float = 5.0, rate_hz: float = 1000
 
 
 def _plot_pelican(output_dir, run, errors, sets):
-    plt = _pyplot()
+    plt = pyplot()
     files = []
     styles = {"(37)": "--", "(38)": "-"}
     for fig_name, series, ylabel, title in (
@@ -516,7 +508,7 @@ def run_robustness(output_dir: Path, duration_s: float = 20.0, rate_hz: float = 
 
 
 def _plot_robustness(path, run, errors, cases, solved):
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     for i, ax in enumerate(axes):
         for b, c in enumerate(cases):

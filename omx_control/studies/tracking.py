@@ -43,7 +43,7 @@ from .. import laws, metrics
 from ..model import load_robot
 from ..references import poly4567
 from ..tuner import report
-from .common import Check, StudyResult, format_table
+from .common import Check, StudyResult, format_table, pyplot
 from .dynamics import verification_move
 
 LAWS = ("pd", "pd_feedforward", "pd_feedforward_desired")
@@ -324,16 +324,8 @@ def _save_csv(path: Path, runs) -> Path:
     return path
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def _plot_chen(output_dir: Path, runs) -> list[Path]:
-    plt = _pyplot()
+    plt = pyplot()
     files = []
     for fig_no, load in ((1, 0.0), (2, LOAD_KG)):
         r = runs[load]
@@ -375,7 +367,7 @@ def _plot_chen(output_dir: Path, runs) -> list[Path]:
 
 
 def _plot_omx(path: Path, omx) -> Path:
-    plt = _pyplot()
+    plt = pyplot()
     runs = omx["runs"]
     loads = list(runs)
     fig, axes = plt.subplots(len(LAWS), len(loads), figsize=(10, 8), sharex=True, squeeze=False)
