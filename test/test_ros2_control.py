@@ -227,9 +227,9 @@ def test_step_reaches_its_goal_at_the_ros2_control_rate_with_tuned_gains(tmp_pat
 
 
 def test_paper_gains_are_flagged_unstable_at_the_ros2_control_rate(tmp_path):
-    """Seed 000's Table III ISE gains at 100 Hz: the controller's sample-rate check, at the measured timing (commands
-    one period late), says UNSTABLE (spectral radius 4.5-6.5 where the arm is then; 46 at q = 0 even without the
-    delay) and, with fallback_gains on, switches to gains stable there."""
+    """Seed 000's Table III ISE gains at 100 Hz: the controller's sample-rate check says UNSTABLE — at the measured
+    timing (commands one period late: spectral radius 4.5-6.5 where the arm is then), or before the delay is known
+    (21-46 without it) — and, with fallback_gains on, switches to gains stable there."""
     loop = StandInLoop(tmp_path, gain_file=GAINS / "paper_ise.yaml")
     try:
         assert loop.controller.wait_for_output("switched to fallback gains", 20.0, stream="stderr"), loop.logs()
@@ -239,7 +239,11 @@ def test_paper_gains_are_flagged_unstable_at_the_ros2_control_rate(tmp_path):
     line = next(text for text in log.splitlines() if "PD gains UNSTABLE at 100 Hz" in text)
     print(line)
     radius = float(re.search(r"spectral radius ([0-9.]+)", line).group(1))
-    assert radius > 2.0 and "commands 1.00 period late" in line     # 4.5-6.5 seen: pose dependent
+    # the verdict comes at the first check whose rate is judged: with the delay measured by then ("commands 1.00
+    # period late", ρ 4.5-6.5 by pose) or not yet (judged without it, ρ 21-46: seen once in five full runs)
+    assert radius > 2.0
+    late = re.search(r"commands ([0-9.]+) periods? late", line)
+    assert late is None or float(late.group(1)) == 1.0, line
     kp, kd = gains(GAINS / "paper_ise.yaml")
     assert stability.check_sample_rate(ROBOT, np.zeros(4), kp, kd, RATE, delay=1).spectral_radius > 1.0
 
