@@ -149,8 +149,8 @@ def test_startup_driver_first_controller_half_a_second_later(tmp_path, load, sta
     <= 5 ms over the 2 s after "ready" and over their last 0.5 s; measured p99 1.5-4 ms quiet, and a transient
     stall of up to ~330 ms in some busy start-ups of a full run; the defect was every state ~250 ms late for
     good), a goal
-    (from wherever the arm fell before the controller came) is reached within 1e-3 rad, the controller never
-    stops commanding, and any gain switch names a measured timing, not a start-up artefact (a real slow-down
+    (from wherever the arm fell before the controller came) is reached within 1e-3 rad, a stale stop (a transient
+    gap in the states) ends as fresh states return and within the bus watchdog's 0.5 s, and any gain switch names a measured timing, not a start-up artefact (a real slow-down
     may switch gains: that is the controller acting, tested in test_controller_node). 30 in a row: bench."""
     loop = start_loop(tmp_path)
     try:
@@ -179,7 +179,14 @@ def test_startup_driver_first_controller_half_a_second_later(tmp_path, load, sta
         print(f"{load} start-up {startup}: median age over the last 0.5 s {np.median(late):.3f} ms")
         assert ages.size > 1000 and np.median(ages) <= 5.0 and late.size > 200 and np.median(late) <= 5.0
         startup_log = loop.controller.stderr             # the first ~2.5 s after "ready"
-        assert "commanding stopped" not in startup_log, startup_log
+        # the defect: a stale stop that never ended. A transient gap in the state stream (230-260 ms, once in both
+        # start-ups of one full run of eight, host-wide) makes a stale stop that must end as fresh states return, and
+        # before the bus watchdog's 0.5 s (config/driver.yaml): the driver held the last command all along
+        stops = startup_log.count("commanding stopped")
+        gaps = [float(x) for x in re.findall(r"fresh joint_states again after ([\d.]+) s", startup_log)]
+        if stops:
+            print(f"{load} start-up {startup}: {stops} stale stop(s), ended after {gaps} s")
+        assert len(gaps) == stops and all(g < 0.5 for g in gaps), startup_log
         assert "PD gains stable at" in startup_log
         # a switch to fallback gains in the start-up is the controller acting on a real slow-down (seen on a loaded
         # CI host: commands 5 periods late for 0.2 s), not a start-up artefact: it names a measured rate of at

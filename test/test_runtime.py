@@ -6,6 +6,7 @@ session's isolated ROS domain (conftest) and talk to it with the in-process prob
 from __future__ import annotations
 
 import re
+import subprocess
 import signal
 import sys
 import time
@@ -13,6 +14,7 @@ import time
 import numpy as np
 import pytest
 
+from conftest import REPO
 from omx_control.ros import runtime
 from sensor_msgs.msg import JointState
 
@@ -485,3 +487,17 @@ def test_a_node_in_another_domain_is_not_seen_by_the_probe(launch, probe, ros_do
             there.close()
     finally:
         other.release()
+
+
+def test_an_import_error_caused_by_the_startup_interrupt_exits_0_quietly():
+    """A SIGINT that lands while a C extension initialises (rclpy's pybind11 module) leaves the import as
+    ImportError("initialization failed") caused by the StartupInterrupt (seen in CI at delay 0.2 s): the start-up
+    hook treats it as the interrupt — exit 0, no traceback; an ImportError of its own still prints one."""
+    interrupted = ("import omx_control.ros as r\n"
+                   "try:\n    raise r.StartupInterrupt('SIGINT')\n"
+                   "except r.StartupInterrupt as e:\n    raise ImportError('initialization failed') from e\n")
+    out = subprocess.run([sys.executable, "-c", interrupted], capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert out.returncode == 0 and "Traceback" not in out.stderr, out.stderr
+    plain = "import omx_control.ros\nraise ImportError('no such module')\n"
+    out = subprocess.run([sys.executable, "-c", plain], capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert out.returncode == 1 and "ImportError: no such module" in out.stderr

@@ -57,9 +57,21 @@ def _on_signal(signum: int, frame: object) -> None:
         os._exit(130)
 
 
+def _interrupted(exc) -> bool:
+    """True when `exc` is a StartupInterrupt or was caused by one: a signal that lands while a C extension
+    initialises (rclpy's pybind11 module) comes out of the import as ImportError("initialization failed") with the
+    StartupInterrupt as its cause (seen in CI)."""
+    seen = 0
+    while exc is not None and seen < 16:
+        if isinstance(exc, StartupInterrupt):
+            return True
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return False
+
+
 def _quiet_excepthook(previous):  # noqa: ANN001, ANN202
     def hook(exc_type, exc, tb):  # noqa: ANN001
-        if exc_type is not None and issubclass(exc_type, StartupInterrupt):
+        if exc_type is not None and (issubclass(exc_type, StartupInterrupt) or _interrupted(exc)):
             try:
                 sys.stderr.flush()
                 sys.stdout.flush()
