@@ -36,9 +36,9 @@ import sys
 import time
 
 from omx_control.ros import runtime  # noqa: I001  (first: start-up signal cover)
-from omx_control.ros.runtime import (COMMAND_QOS, NEWEST_QOS, SENSOR_QOS, JointStatePublisher, Sample,
-                                       ThrottledWarnings, declare, subscribe_joint_states)
-from omx_control.ros.wire import FIELDS, Float64ArrayWire, WireError
+from omx_control.ros.runtime import (COMMAND_QOS, NEWEST_QOS, SENSOR_QOS, Float64ArrayReader, JointStatePublisher,
+                                       Sample, ThrottledWarnings, declare, subscribe_joint_states)
+from omx_control.ros.wire import FIELDS
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -81,9 +81,7 @@ class DriverNode(Node):
         self.clock_pub = self.create_publisher(ClockMsg, "clock", SENSOR_QOS) if self.core.lockstep else None
         command_qos = COMMAND_QOS if self.core.lockstep else NEWEST_QOS    # see runtime.NEWEST_QOS
         if self.ros2_control:
-            self.forward_wire = Float64ArrayWire(len(self.names))
-            if self.forward_wire.verify() is not None:
-                self.forward_wire = None     # another data representation: rclpy's reader
+            self.forward_reader = Float64ArrayReader(len(self.names))
             self.command_sub = self.create_subscription(Float64MultiArray, self.command_topic, self.on_forward,
                                                         command_qos, raw=True)
         else:
@@ -293,13 +291,9 @@ class DriverNode(Node):
         """interface ros2_control: a Float64MultiArray command (bytes) — validated and kept as the newest; lockstep:
         it answers the waiting state (the period is integrated with the command in force, then it is written)."""
         arrival_ns = time.monotonic_ns()
-        try:
-            if self.forward_wire is None:
-                raise WireError("")
-            values = self.forward_wire.decode(data)
-        except WireError as err:
-            values = self._read_forward(data, err)
+        values, reason = self.forward_reader.read(data)
         if values is None:
+            self._note(self.core.unreadable(self.command_topic, reason), "commands")
             return
         outcome = self.core.forward_command(values)
         if self.core.lockstep:
@@ -312,22 +306,6 @@ class DriverNode(Node):
             self.latency.answered(outcome.sample, arrival_ns - self.scheduler.start_ns - outcome.sample *
                                   self.core.period_ns)
         self._note(outcome, "commands")
-
-    def _read_forward(self, data, err):
-        """Bytes the codec did not read: rclpy's reader for another representation, else a rejection (None)."""
-        from omx_control.ros.wire import OtherRepresentation, known_representation
-        if self.forward_wire is not None and not isinstance(err, OtherRepresentation):
-            self._note(self.core.unreadable(self.command_topic, str(err)), "commands")
-            return None
-        if not known_representation(data):
-            self._note(self.core.unreadable(self.command_topic, "not a serialized message"), "commands")
-            return None
-        try:
-            from rclpy.serialization import deserialize_message
-            return np.asarray(deserialize_message(data, Float64MultiArray).data, dtype=float)
-        except Exception as exc:  # noqa: BLE001 - bad input, not a crash
-            self._note(self.core.unreadable(self.command_topic, f"{type(exc).__name__}: {exc}"), "commands")
-            return None
 
     def _note(self, outcome, kind: str) -> None:
         """A command's rejection or notice, for the warnings' timer (never logged from the callback)."""

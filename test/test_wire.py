@@ -255,3 +255,47 @@ def test_float64_array_beyond_the_value_limit_is_refused_before_it_is_read():
     from omx_control.ros.wire import MAX_JOINTS, Float64ArrayWire
     with pytest.raises(WireError, match="values: at most"):
         Float64ArrayWire(4).decode(serialize_message(Float64MultiArray(data=[0.0] * (MAX_JOINTS + 1))))
+
+
+def test_float64_array_reader_reads_any_representation_and_names_what_it_refuses():
+    """runtime.Float64ArrayReader (the ros2_control stand-in driver's command reader, issue 13): our codec for the
+    little-endian bytes a controller sends, rclpy's reader for big-endian CDR (same values), and a reason, not an
+    exception, for bytes nothing reads or beyond the limits (MAX_JOINTS values)."""
+    import struct
+    from std_msgs.msg import Float64MultiArray
+    from omx_control.ros.runtime import Float64ArrayReader
+    from omx_control.ros.wire import MAX_JOINTS
+    reader = Float64ArrayReader(4)
+    assert reader.wire is not None                      # the codec passed its check against rclpy here
+    values = [0.5, -1.0, 2.0, 3.25]
+    got, reason = reader.read(serialize_message(Float64MultiArray(data=values)))
+    assert reason is None and got.tolist() == values
+    big_endian = b"\x00\x00\x00\x00" + struct.pack(">III", 0, 0, 4) + bytes(4) + struct.pack(">4d", *values)
+    got, reason = reader.read(big_endian)
+    assert reason is None and got.tolist() == values
+    for data, expected in ((b"\x00\x01\x00\x00", "not a serialized Float64MultiArray"),
+                           (bytes(range(7, 40)), "33 bytes starting 0708090a: not a serialized Float64MultiArray"),
+                           (serialize_message(Float64MultiArray(data=[0.0] * (MAX_JOINTS + 1))), "values: at most")):
+        got, reason = reader.read(data)
+        assert got is None and expected in reason, (data[:8], reason)
+
+
+def test_float64_array_publisher_sends_the_bytes_the_reader_reads_back():
+    """runtime.Float64ArrayPublisher.serialize (the controller's forward_effort command, issue 13) -> the same
+    values through rclpy and through Float64ArrayReader, bit-exact."""
+    import rclpy
+    from std_msgs.msg import Float64MultiArray
+    from omx_control.ros import runtime
+    rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    try:
+        node = rclpy.create_node("float64_array_publisher_test")
+        pub = runtime.Float64ArrayPublisher(node, "commands", 4, runtime.COMMAND_QOS)
+        u = RNG.standard_normal(4)
+        data = pub.serialize(u)
+        assert isinstance(data, bytes) and pub.topic_name == "/commands"
+        assert np.array_equal(np.asarray(deserialize_message(data, Float64MultiArray).data), u)
+        got, reason = runtime.Float64ArrayReader(4).read(data)
+        assert reason is None and np.array_equal(got, u)
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()

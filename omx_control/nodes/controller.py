@@ -51,7 +51,6 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from omx_control import laws, stability
@@ -59,7 +58,7 @@ from omx_control.config import config_path
 from omx_control.errors import ConfigError
 from omx_control.joint_io import JointInputError, JointOrder
 from omx_control.model import load_robot
-from omx_control.ros.wire import FIELDS, Float64ArrayWire, Sample
+from omx_control.ros.wire import FIELDS, Sample
 from omx_control.references import ReferenceSchedule
 from omx_control.timing import DelayHistogram
 
@@ -207,9 +206,6 @@ class Controller(Node):
                                      "forward_effort: the std_msgs/Float64MultiArray topic of the ros2_control "
                                      "effort group controller (N·m, in `joints` order)", read_only=True)
         self.pub_forward = None        # created when command_interface is forward_effort (_apply)
-        self.forward_wire = Float64ArrayWire(n)
-        if self.forward_wire.verify() is not None:   # another data representation: ordinary messages
-            self.forward_wire = None
         self._apply(settings)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -289,7 +285,8 @@ class Controller(Node):
         self.torque_limit = float(settings["torque_limit"])
         self.interface = settings["command_interface"]
         if self.interface == "forward_effort" and self.pub_forward is None:
-            self.pub_forward = self.create_publisher(Float64MultiArray, self.command_topic, runtime.COMMAND_QOS)
+            self.pub_forward = runtime.Float64ArrayPublisher(self, self.command_topic, len(self.names),
+                                                             runtime.COMMAND_QOS)
         self.torque_constant = float(settings["torque_constant"])
         self.stale_timeout = float(settings["stale_timeout"])
         self.stale_timeout_ns = int(self.stale_timeout * 1e9)
@@ -360,17 +357,11 @@ class Controller(Node):
         elif self.interface == "effort":
             self.pub_effort.publish(sec, nanosec, u)
         else:
-            self.pub_forward.publish(self._forward_message(u))
+            self.pub_forward.publish(u)
         self.pub_reference.publish(sec, nanosec, qd, dqd, u)
         self._t_last, self._q_last = t, q
         self._record(stamp_ns, age_ns, u)
         return True
-
-    def _forward_message(self, u):
-        """forward_effort: u (N·m, `joints` order) as Float64MultiArray bytes (or a message without the codec)."""
-        if self.forward_wire is not None:
-            return self.forward_wire.encode(u)
-        return Float64MultiArray(data=u.tolist())
 
     def output_topic(self):
         """The resolved topic the commands go to under the current command_interface."""
@@ -419,7 +410,8 @@ class Controller(Node):
         for publisher, values in ((self.pub_current, (u,)), (self.pub_effort, (u,)),
                                   (self.pub_reference, (q, zero, u))):
             publisher.serialize(0, 0, *values)
-        self._forward_message(u)
+        if self.pub_forward is not None:
+            self.pub_forward.serialize(u)
         self._u_ring[0] = u
         self._match_effort(Sample(0, 0, "", self.names, q, zero, u), 0)   # (its lag is not kept)
         self.lags_recent = DelayHistogram()

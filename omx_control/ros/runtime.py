@@ -70,10 +70,11 @@ from rclpy.qos import (  # noqa: E402
     DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from omx_control.ros.wire import (  # noqa: E402
-    FIELDS, MAX_JOINTS, MAX_MESSAGE_BYTES, JointStateWire, OtherRepresentation, Sample, WireError, check_limits,
-    header_sequence_count, known_representation)
+    FIELDS, MAX_JOINTS, MAX_MESSAGE_BYTES, Float64ArrayWire, JointStateWire, OtherRepresentation, Sample, WireError,
+    check_limits, header_sequence_count, known_representation)
 
 try:  # the RCLError type of the C extension (bad --ros-args syntax, ...)
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
@@ -82,7 +83,8 @@ except (ImportError, AttributeError):  # pragma: no cover
     _RCLError = RuntimeError
 
 __all__ = [
-    "COMMAND_QOS", "GOAL_QOS", "JointStatePublisher", "JointStateSubscription", "LATCHED_QOS", "NEWEST_QOS",
+    "COMMAND_QOS", "Float64ArrayPublisher", "Float64ArrayReader", "GOAL_QOS", "JointStatePublisher",
+    "JointStateSubscription", "LATCHED_QOS", "NEWEST_QOS",
     "SENSOR_QOS", "Sample", "StartupInterrupt",
     "ThrottledWarnings", "subscribe_bounded", "subscribe_joint_states",
     "declare", "install_startup_handlers", "joint_state", "message_type", "ns_to_stamp", "request_exit",
@@ -708,6 +710,75 @@ def _unreadable(reason: str) -> Sample:
 
 
 _NO_VALUES = np.empty(0)
+
+
+# --------------------------------------------------------------------------- Float64MultiArray fast paths
+def _array_wire(n: int) -> Optional[Float64ArrayWire]:
+    """A Float64ArrayWire for n values if it passed its check against rclpy.serialization (cached per process),
+    else None (the callers then use ordinary messages)."""
+    key = ("std_msgs/Float64MultiArray", int(n))
+    if key not in _WIRE_CHECKS:
+        _WIRE_CHECKS[key] = Float64ArrayWire(n).verify()
+    return Float64ArrayWire(n) if _WIRE_CHECKS[key] is None else None
+
+
+class Float64ArrayPublisher:
+    """Publisher of std_msgs/Float64MultiArray vectors of n values with an empty layout (what ros2_controllers'
+    forward_command_controller reads: issue 13), written as CDR bytes by `wire.Float64ArrayWire`, or as messages
+    if the codec failed its check.
+
+        pub = Float64ArrayPublisher(node, "/effort_controller/commands", 4, COMMAND_QOS)
+        pub.publish(u)                                          # (n,) float array, N·m for an effort group
+    """
+
+    def __init__(self, node: Node, topic: str, n: int, qos: QoSProfile) -> None:
+        self.publisher = node.create_publisher(Float64MultiArray, topic, qos)
+        self.wire = _array_wire(n)
+
+    @property
+    def topic_name(self) -> str:
+        return self.publisher.topic_name
+
+    def publish(self, values) -> None:
+        self.publisher.publish(self.serialize(values))
+
+    def serialize(self, values):
+        """What `publish` sends: bytes, or a Float64MultiArray without the codec."""
+        if self.wire is not None:
+            return self.wire.encode(values)
+        return Float64MultiArray(data=np.asarray(values, dtype=float).tolist())
+
+
+class Float64ArrayReader:
+    """Reader of raw std_msgs/Float64MultiArray bytes (a subscription made with ``raw=True``): ``read(data)`` ->
+    ``(values, None)`` with the message's data as a float64 array (any count up to `wire.MAX_JOINTS`: checking it
+    is the caller's), or ``(None, reason)`` for bytes nothing can read or beyond the wire limits (refused before
+    they are parsed further). Bytes in another data representation, and every message if the codec failed its
+    check, go through rclpy's reader."""
+
+    def __init__(self, n: int) -> None:
+        self.wire = _array_wire(n)
+
+    def read(self, data):
+        if self.wire is not None:
+            try:
+                return self.wire.decode(data), None
+            except OtherRepresentation:
+                pass                          # another data representation: rclpy's reader below
+            except WireError as err:
+                return None, str(err)
+        if len(data) > MAX_MESSAGE_BYTES:
+            return None, f"oversized message: {len(data)} bytes, at most {MAX_MESSAGE_BYTES} read"
+        if not known_representation(data):
+            return None, "not a serialized message"
+        try:
+            msg = deserialize_message(data, Float64MultiArray)
+        except Exception as exc:  # noqa: BLE001 - unreadable bytes are bad input, not a crash
+            return None, f"not a serialized Float64MultiArray ({_one_line(exc)})"
+        values = np.asarray(msg.data, dtype=float)
+        if values.size > MAX_JOINTS:
+            return None, f"{values.size} values: at most {MAX_JOINTS} read"
+        return values, None
 
 
 # --------------------------------------------------------------------------- throttled warnings
