@@ -415,8 +415,8 @@ def test_bulk_joint_state_decoder_equals_rosbags_message_by_message():
     in seconds) gives, row for row, what rosbags' deserializer reads from the same bytes: stamps exactly, values
     bit for bit, the last message of a duplicate stamp, names reordered by name, NaN where a field does not fit.
     The mix: 200 messages of one layout, one with other padding bytes, one in another joint order, one with a
-    gripper joint (another length), one with an empty velocity, one big-endian CDR (rosbags' path), and a stamp
-    sent twice."""
+    gripper joint (another length), one with an empty velocity, one big-endian CDR (rosbags' path), one without
+    joint4, and a stamp sent twice."""
     from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Time as Time
     from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState as JointState
     from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Header as Header
@@ -431,7 +431,7 @@ def test_bulk_joint_state_decoder_equals_rosbags_message_by_message():
         msg = JointState(header=Header(stamp=Time(sec=1_700_000_000 + k // 1000, nanosec=(k % 1000) * 1_000_000),
                                        frame_id=""), name=keys, position=pick(0),
                          velocity=pick(1) if velocity else np.empty(0), effort=pick(2))
-        return msg, {n: values[n] for n in names}
+        return msg, {n: values[n] for n in names if n in values}
 
     raws, truth = [], {}
     for k in range(200):
@@ -453,15 +453,18 @@ def test_bulk_joint_state_decoder_equals_rosbags_message_by_message():
     msg, values = message(203)
     raws.append((203, bytes(store.serialize_cdr(msg, JointState.__msgtype__, little_endian=False))))
     truth[203] = values
-    msg, values = message(10)                                    # stamp of message 10 again: this one wins
+    msg, _ = message(204, order=names[:3], extra=("gripper_left_joint",))   # joint4 missing: no field fits
     raws.append((204, bytes(store.serialize_cdr(msg, JointState.__msgtype__))))
+    truth[204] = {n: np.full(3, np.nan) for n in names}
+    msg, values = message(10)                                    # stamp of message 10 again: this one wins
+    raws.append((205, bytes(store.serialize_cdr(msg, JointState.__msgtype__))))
     truth[10] = values
 
     cols = analyze.decode_joint_states(raws, lambda raw: store.deserialize_cdr(raw, JointState.__msgtype__))
-    assert cols.names == names and len(cols) == 204
+    assert cols.names == names and len(cols) == 205
     k = (cols.stamp - 1_700_000_000 * 1_000_000_000) // 1_000_000
-    assert np.array_equal(k, np.arange(204))
-    assert cols.log[10] == 204 and cols.log[6] == 6
+    assert np.array_equal(k, np.arange(205))
+    assert cols.log[10] == 205 and cols.log[6] == 6
     for row, key in enumerate(k):
         want = np.array([truth[int(key)][n] for n in names])        # (4 joints, 3 fields)
         got = np.stack([cols.position[row], cols.velocity[row], cols.effort[row]], axis=1)

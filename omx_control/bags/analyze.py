@@ -36,6 +36,8 @@ import numpy as np
 
 from omx_control import metrics
 from omx_control.bags import mcap_scan
+from omx_control.errors import ConfigError
+from omx_control.joint_io import JointInputError, JointOrder
 from omx_control.cli.args import OneLineParser
 
 PROGRAM = "omx_analyze"
@@ -108,20 +110,23 @@ def _address(array: np.ndarray) -> int:
     return array.__array_interface__["data"][0]
 
 
-def _fields_of(names, sample_names, arrays, n):
-    """The three fields of one message (names `sample_names`), in `names` order; NaN for what does not fit."""
-    order = None
-    if list(sample_names) != list(names) and sample_names:
-        try:
-            order = [list(sample_names).index(j) for j in names]
-        except ValueError:
-            return [np.full(n, np.nan)] * 3
+def _fields_of(order, sample_names, arrays, n):
+    """The three fields of one message (names `sample_names`, values `arrays`) in the topic's joint order
+    (`order`: a joint_io.JointOrder of the first message's names, extra joints ignored by name, or None when those
+    names cannot be one); NaN for a field that does not fit (a missing or duplicate name, a wrong length, NaN/inf;
+    joints beyond the topic's are ignored). A message without names is taken to be in the topic's order."""
     out = []
     for values in arrays:
         values = np.asarray(values, dtype=float)
-        if order is not None and values.size == len(sample_names):
-            values = values[order]
-        out.append(values if values.size == n else np.full(n, np.nan))
+        got = None
+        if not len(sample_names):
+            got = values if values.size == n else None
+        elif order is not None:
+            try:
+                got = order.order_optional(sample_names, values)
+            except JointInputError:
+                pass
+        out.append(np.full(n, np.nan) if got is None else got)
     return out
 
 
@@ -152,6 +157,10 @@ def decode_joint_states(messages, deserialize) -> JointColumns:
     else:
         names = list(first.name) if first is not None else []
     n = len(names)
+    try:
+        order = JointOrder(names, ignore_extra=True)
+    except ConfigError:
+        order = None                                  # no names, or duplicates: only unnamed messages fit
     columns = {f: np.full((count, n), np.nan) for f in FIELDS}
     done = np.zeros(count, dtype=bool)
     if first is not None:
@@ -189,7 +198,7 @@ def decode_joint_states(messages, deserialize) -> JointColumns:
             arrays = (msg.position, msg.velocity, msg.effort)
             stamp_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
         stamp[i] = stamp_ns
-        for f, values in zip(FIELDS, _fields_of(names, sample_names, arrays, n)):
+        for f, values in zip(FIELDS, _fields_of(order, sample_names, arrays, n)):
             columns[f][i] = values
     # one row per stamp, the last message of a stamp, in stamp order
     _, last_first = np.unique(stamp[::-1], return_index=True)
