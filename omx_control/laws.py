@@ -157,6 +157,8 @@ class SetPointLaw:
         self.robot = robot
         self.torque_limit = np.ascontiguousarray(np.broadcast_to(np.asarray(torque_limit, float), (robot.n,)))
         self._lanes = np.empty((6, robot.n, 1))                 # gravity, q, dq, kp, kd, out as (n, 1) lanes
+        self._qd = np.empty(robot.n)      # θd copied: one array type for the kernel whatever the caller's flags are
+                                          # (a read-only θd was a second numba specialisation, ~10 ms at the first tick)
 
     def handles(self, dqd) -> bool:
         return self.code != SET_POINT_LAWS["pd"] or not np.any(dqd)
@@ -166,8 +168,9 @@ class SetPointLaw:
         if self.code != SET_POINT_LAWS["pd"]:
             lanes[0, :, 0] = self.robot.gravity(q if self.code == SET_POINT_LAWS["pdgc"] else qd)
         lanes[1, :, 0], lanes[2, :, 0], lanes[3, :, 0], lanes[4, :, 0] = q, dq, kp, kd
-        set_point_torque_lanes(self.code, lanes[0], lanes[1], lanes[2], np.ascontiguousarray(qd, dtype=float),
-                               lanes[3], lanes[4], self.torque_limit, lanes[5], 1)
+        self._qd[:] = qd
+        set_point_torque_lanes(self.code, lanes[0], lanes[1], lanes[2], self._qd, lanes[3], lanes[4],
+                               self.torque_limit, lanes[5], 1)
         return lanes[5, :, 0].copy()
 
 

@@ -166,3 +166,28 @@ def test_the_node_s_compiled_set_point_law_equals_the_numpy_law_bit_for_bit(name
         worst = max(worst, np.abs(expected).max())
     assert worst == 4.0                                         # the saturation was exercised
     assert compiled.handles(np.zeros(4)) and compiled.handles(np.ones(4)) == (name != "pd")
+
+
+@pytest.mark.parametrize("name", ["pdgc", "pd_desired_gravity"])
+def test_read_only_inputs_reach_the_compiled_kernels_as_the_warm_up_s_array_type(name):
+    """Issue 11, the first command within one period: the controller warms its tick up with writable arrays, but its
+    reference schedule hands out read-only θd (and message bytes are read-only views). numba keys a specialisation
+    on the read-only flag, so the first real tick loaded a second one from the cache (measured: 5-15 ms inside the
+    first joint_states callback). SetPointLaw and the model's batch API copy read-only input: after a writable call,
+    read-only q, θ̇, θd add no specialisation of set_point_torque_lanes or evaluate_batch, with the same torques."""
+    from omx_control.model import dynamics
+    robot = load_robot("omx_x")
+    law = laws.SetPointLaw(name, robot, 4.0)
+    q, dq, qd = np.array([0.1, -0.4, 0.3, 0.2]), np.array([0.5, -0.2, 0.1, 0.0]), np.array([0.7, -0.7, -0.7, -0.7])
+    kp, kd = np.full(4, 3.0), np.full(4, 0.3)
+    writable = law(q, dq, qd, kp, kd)
+    robot.gravity(qd)
+    before = (len(laws.set_point_torque_lanes.signatures), len(dynamics.evaluate_batch.signatures))
+    frozen = []
+    for x in (q, dq, qd):
+        x = x.copy()
+        x.flags.writeable = False
+        frozen.append(x)
+    np.testing.assert_array_equal(law(*frozen, kp, kd), writable)
+    np.testing.assert_array_equal(robot.gravity(frozen[2]), robot.gravity(qd))
+    assert (len(laws.set_point_torque_lanes.signatures), len(dynamics.evaluate_batch.signatures)) == before

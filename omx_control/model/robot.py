@@ -47,9 +47,14 @@ def _lanes(num):
 
 
 def _as_batch(x, n, what):
+    """x (n,) or (N, n) -> (a C-contiguous, writable (N, n) float64 array, single). Read-only input (a view of
+    message bytes, a reference the schedule hands out) is copied: numba compiles (or loads from its cache, ~5-15 ms)
+    one specialisation per read-only flag, so the kernels see one array type and a warm-up covers every call."""
     arr = np.asarray(x, dtype=np.float64)
     if arr.shape[-1:] != (n,) or arr.ndim not in (1, 2):
         raise ValueError(f"{what} must have shape ({n},) or (N, {n}), got {arr.shape}")
+    if not arr.flags.writeable:
+        arr = arr.copy()
     if arr.ndim == 1:
         return np.ascontiguousarray(arr)[None], True
     return np.ascontiguousarray(arr), False
