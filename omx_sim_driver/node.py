@@ -36,8 +36,8 @@ import sys
 import time
 
 from omx_control.ros import runtime  # noqa: I001  (first: start-up signal cover)
-from omx_control.ros.runtime import (COMMAND_QOS, NEWEST_QOS, SENSOR_QOS, Float64ArrayReader, JointStatePublisher,
-                                       Sample, ThrottledWarnings, declare, subscribe_joint_states)
+from omx_control.ros.runtime import (COMMAND_QOS, NEWEST_QOS, Float64ArrayReader, JointStatePublisher, Sample,
+                                       ThrottledWarnings, declare, sample_qos, subscribe_joint_states)
 from omx_control.ros.wire import FIELDS
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -76,9 +76,10 @@ class DriverNode(Node):
         self.warnings = ThrottledWarnings(self, period=1.0)
         self.ros2_control = self.interface == "ros2_control"
         state_names = self._state_layout() if self.ros2_control else self.names
-        self.state_pub = JointStatePublisher(self, "joint_states", state_names, FIELDS, SENSOR_QOS)   # CDR bytes
+        state_qos = sample_qos(self.core.config.rate_hz)       # 0.25 s of history for reliable readers (bags)
+        self.state_pub = JointStatePublisher(self, "joint_states", state_names, FIELDS, state_qos)   # CDR bytes
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.clock_pub = self.create_publisher(ClockMsg, "clock", SENSOR_QOS) if self.core.lockstep else None
+        self.clock_pub = self.create_publisher(ClockMsg, "clock", state_qos) if self.core.lockstep else None
         command_qos = COMMAND_QOS if self.core.lockstep else NEWEST_QOS    # see runtime.NEWEST_QOS
         if self.ros2_control:
             self.forward_reader = Float64ArrayReader(len(self.names))

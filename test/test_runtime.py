@@ -501,3 +501,17 @@ def test_an_import_error_caused_by_the_startup_interrupt_exits_0_quietly():
     plain = "import omx_control.ros\nraise ImportError('no such module')\n"
     out = subprocess.run([sys.executable, "-c", plain], capture_output=True, text=True, timeout=60, cwd=REPO)
     assert out.returncode == 1 and "ImportError: no such module" in out.stderr
+
+
+def test_the_driver_s_state_history_covers_a_quarter_second_at_its_rate():
+    """runtime.sample_qos (the driver's joint_states and clock writers): KEEP_LAST drops the oldest sample even when a
+    reliable reader (omx_recorder) has not acknowledged it, so the history is SAMPLE_HISTORY_S = 0.25 s of samples:
+    1000 at the lockstep 4 kHz (100, 25 ms, lost 50 states of a recorded step once under load), 250 at 1 kHz, never
+    below SENSOR_QOS's 100; reliable and volatile like SENSOR_QOS."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+    from omx_control.ros import runtime
+    assert runtime.SAMPLE_HISTORY_S == 0.25
+    assert [runtime.sample_qos(rate).depth for rate in (4000, 1000, 100, 4001)] == [1000, 250, 100, 1001]
+    qos = runtime.sample_qos(4000)
+    assert (qos.history, qos.reliability, qos.durability) == (HistoryPolicy.KEEP_LAST, ReliabilityPolicy.RELIABLE,
+                                                              DurabilityPolicy.VOLATILE)

@@ -85,10 +85,10 @@ except (ImportError, AttributeError):  # pragma: no cover
 __all__ = [
     "COMMAND_QOS", "Float64ArrayPublisher", "Float64ArrayReader", "GOAL_QOS", "JointStatePublisher",
     "JointStateSubscription", "LATCHED_QOS", "NEWEST_QOS",
-    "SENSOR_QOS", "Sample", "StartupInterrupt",
+    "SAMPLE_HISTORY_S", "SENSOR_QOS", "Sample", "StartupInterrupt",
     "ThrottledWarnings", "subscribe_bounded", "subscribe_joint_states",
     "declare", "install_startup_handlers", "joint_state", "message_type", "ns_to_stamp", "request_exit",
-    "run_node", "stamp_to_ns", "stop_requested",
+    "run_node", "sample_qos", "stamp_to_ns", "stop_requested",
 ]
 
 # --------------------------------------------------------------------------- QoS
@@ -97,6 +97,20 @@ __all__ = [
 #: reliable delivery keeps the lockstep driver from waiting on a command that was silently lost.
 SENSOR_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: s of samples the driver's joint_states writer keeps for its reliable readers (omx_recorder, omx_goal): KEEP_LAST
+#: drops the oldest sample even when a reader has not acknowledged it, so a reader stalled longer than the history
+#: loses samples. 100 samples are only 25 ms at 4 kHz: a lockstep bag lost 50 states of its step once, on this
+#: 2-core machine under load.
+SAMPLE_HISTORY_S = 0.25
+
+
+def sample_qos(rate_hz: float) -> QoSProfile:
+    """SENSOR_QOS with a history of SAMPLE_HISTORY_S at `rate_hz` (Hz), at least SENSOR_QOS's 100 samples."""
+    return QoSProfile(depth=max(SENSOR_QOS.depth, math.ceil(SAMPLE_HISTORY_S * float(rate_hz))),
+                      history=SENSOR_QOS.history, reliability=SENSOR_QOS.reliability,
+                      durability=SENSOR_QOS.durability)
+
+
 #: A realtime reader that wants the newest sample, never an old one late (the controller's joint_states, the
 #: realtime driver's commands): best effort, keep-last 5. Reliable readers were measured to hurt the realtime
 #: loop here: a reliable writer repeats its history (100 ms of joint_states) to a reader that has just matched
