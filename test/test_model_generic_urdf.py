@@ -166,6 +166,29 @@ def test_eq48_49_coriolis_matrix_matches_pinocchio_on_1000_samples(generic, refe
     assert np.abs(c).max() > 0.1
 
 
+def test_coriolis_vector_of_the_rollout_kernel_matches_rnea_on_1000_samples(generic, reference, samples):
+    """dynamics._coriolis_vector (the tuner's rollout plant: h = C q̇ from ∂B/∂q without forming C, seed 000 eqs.
+    (48)-(49)) on the generic chain, all 1000 samples as lanes of one chunk: h = rnea(q, q̇, 0) − G of Pinocchio
+    ≤ 1e-9 N·m, and equal to the model's C q̇ to rounding (≤ 1e-14 N·m)."""
+    model, data = reference
+    q, dq = samples[:2]
+    c = generic.chain
+    ws = dyn._workspace(generic.n, np.empty(len(q)))
+    lanes, e, o, cm, iw, jv, pw, db, dv, wk, lo = ws[:11]
+    qw, dqw = np.ascontiguousarray(q.T), np.ascontiguousarray(dq.T)
+    dyn._frames(lanes, c.joint_kind, c.joint_xyz, c.joint_rot, c.axis, c.com, c.inertia, qw, e, o, cm, iw, ws[13],
+                ws[14], ws[15])
+    dyn._jacobians(lanes, e, o, cm, iw, jv, pw)
+    dyn._mass_matrix_derivative(lanes, c.mass, e, jv, pw, db, dv, wk)
+    h = np.empty_like(qw)
+    dyn._coriolis_vector(lanes, db, dqw, np.empty((generic.n, generic.n, len(q))), h)
+    want = np.array([pin.rnea(model, data, qi, vi, np.zeros(5)) - pin.computeGeneralizedGravity(model, data, qi)
+                     for qi, vi in zip(q, dq)])
+    assert np.abs(h.T - want).max() <= TOL
+    assert np.abs(h.T - np.einsum("nij,nj->ni", generic.coriolis(q, dq), dq)).max() <= 1e-14
+    assert np.abs(want).max() > 0.1
+
+
 def test_eq47_gravity_matches_pinocchio_under_tilted_gravity(generic, reference, samples):
     """Seed 000 eq. (47), G = −Σ m_i N_iᵀ g with g = (1.2, −0.9, −9.69) m/s²: ≤ 1e-9 N·m against
     computeGeneralizedGravity (measured 4.4e-15; |G| up to 6.6 N·m)."""

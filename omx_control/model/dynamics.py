@@ -385,6 +385,37 @@ def _coriolis(lanes, db, u, dq, out):
 
 
 @nb.njit(**_LANE)
+def _coriolis_vector(lanes, db, dq, t, out):
+    """h = C(q, q̇) q̇ of seed 000 eqs. (48)-(49) without C: with t_k = ∂B/∂q_k q̇ (t[k, i] = Σ_j ∂b_ij/∂q_k q̇_j),
+    h_i = Σ_jk c_ijk q̇_j q̇_k = Σ_k q̇_k t[k, i] − ½ q̇ · t[i] (the two first Christoffel terms are equal under the
+    sum). ∂B/∂q_0 = 0 (see `_mass_matrix_derivative`): t[0] = 0. About half the operations of `_coriolis` and the
+    product C q̇; the rollout kernel's plant (tuner/rollout.py) needs only h. dq (n, L), out (n, L), t (n, n, L)
+    scratch."""
+    L = len(lanes)
+    n = dq.shape[0]
+    for i in range(n):
+        for l in range(L):
+            t[0, i, l] = 0.0
+    for k in range(1, n):
+        for i in range(n):
+            for l in range(L):
+                t[k, i, l] = 0.0
+            for j in range(n):
+                for l in range(L):
+                    t[k, i, l] += db[k, i, j, l] * dq[j, l]
+    for i in range(n):
+        for l in range(L):
+            out[i, l] = 0.0
+        for k in range(1, n):
+            for l in range(L):
+                out[i, l] += dq[k, l] * t[k, i, l]
+        if i > 0:
+            for j in range(n):
+                for l in range(L):
+                    out[i, l] -= 0.5 * dq[j, l] * t[i, j, l]
+
+
+@nb.njit(**_LANE)
 def _gravity_jacobian(lanes, mass, gravity, e, jv, dv, out):
     """∂G/∂q (n, n, L): out[j, k] = −Σ_i m_i (∂N_i/∂q_k)[:, j] · g (dv: scratch)."""
     L = len(lanes)
@@ -477,6 +508,16 @@ def _rhs(lanes, tau, dq, c, g, rhs):
         for j in range(n):
             for l in range(L):
                 rhs[i, l] -= c[i, j, l] * dq[j, l]
+
+
+@nb.njit(**_LANE)
+def _bias_rhs(lanes, tau, h, g, rhs):
+    """rhs = τ − h − G of the chunk (n, L), h = C q̇ from `_coriolis_vector`."""
+    L = len(lanes)
+    n = h.shape[0]
+    for i in range(n):
+        for l in range(L):
+            rhs[i, l] = (tau[i, l] - g[i, l]) - h[i, l]
 
 
 @nb.njit(**_JIT)

@@ -5,12 +5,13 @@ Two engines, one plant:
 * `fast` (the tuner's): one numba kernel runs the whole rollout of every gain set of a population, split in
   chunks over numba's threads (each chunk: the model's lane layout, one SIMD lane per gain set). Per control
   sample k (period T = 1/rate, zero-order hold):
-    1. B, C, G of the arm at (θ_k, θ̇_k) from the model's own lane kernels (omx_control.model.dynamics);
+    1. B, G and h = C θ̇ of the arm at (θ_k, θ̇_k) from the model's own lane kernels (omx_control.model.dynamics;
+       h from ∂B/∂q by `_coriolis_vector`, without forming C);
     2. u_k = sat(law) with `omx_control.laws.set_point_torque_lanes` (the node's law, same arithmetic); the goal
        current u_k / k_t through the servo's clamp (and LSB with quantize), `omx_sim_driver.servo.
        ideal_joint_torque`; the joint torque τ_k is held over the period (ideal motor, DESIGN §6);
     3. one step of M θ̈ + C θ̇ + G = τ_k (seed 000 eq. 44) over T (`INTEGRATORS`): k1 = θ̈ at the sample reuses
-       step 1's B, C, G — the law's G(θ_k) is the plant's first stage —, k2 = θ̈ at the predictor; then the
+       step 1's B, h, G — the law's G(θ_k) is the plant's first stage —, k2 = θ̈ at the predictor; then the
        joint limits as the plant applies them (inelastic stop: clamp, outward velocity 0).
   `verlet` (default) evaluates the model once per period, `heun` twice. Measured on the five Table III sets at
   4 kHz against the RK4 reference below: verlet within 0.15 % (J0; 0.04 % the other indices), heun 0.03 %
@@ -76,15 +77,15 @@ verlet — velocity Verlet with Heun's velocity corrector: θ_{k+1} = θ_k + h �
          is redone at θ̇_{k+1}): one model evaluation per period. Second order like Heun (test_tuner.py)."""
 
 @nb.njit(**_JIT)
-def _bcg(lanes, ws, q, dq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity):
-    """B (ws[20]), ∂B/∂q (ws[7]), C (ws[21]) and G (ws[22]) at q, dq (n, ≥ L) for the first L = len(lanes)
-    lanes, by the model's lane kernels."""
+def _bcg(lanes, ws, q, dq, h, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity):
+    """B (ws[20]), ∂B/∂q (ws[7]), G (ws[22]) and h = C q̇ (into h (n, ≥ L)) at q, dq (n, ≥ L) for the first
+    L = len(lanes) lanes, by the model's lane kernels (the plant needs C only times q̇: `_coriolis_vector`)."""
     (_, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, qw, dqw, tw, fw, bw, cw, gw, dgw, aw) = ws
     _dyn._frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, q, e, o, cm, iw, r, rj, rq)
     _dyn._jacobians(lanes, e, o, cm, iw, jv, pw)
     _dyn._mass_matrix(lanes, mass, e, jv, pw, bw)
     _dyn._mass_matrix_derivative(lanes, mass, e, jv, pw, db, dv, wk)
-    _dyn._coriolis(lanes, db, lo, dq, cw)
+    _dyn._coriolis_vector(lanes, db, dq, lo, h)
     _dyn._gravity(lanes, mass, gravity, jv, gw)
 
 
@@ -98,10 +99,10 @@ def _gravity_only(lanes, ws, q, kind, joint_xyz, joint_rot, axis, mass, com, ine
 
 
 @nb.njit(**_JIT)
-def _accel(lanes, ws, tau, dq, out):
-    """θ̈ = B⁻¹ (τ − C θ̇ − G) into out (n, ≥ L), with the B, C, G left in ws by `_bcg`."""
+def _accel(lanes, ws, tau, h, out):
+    """θ̈ = B⁻¹ (τ − h − G) into out (n, ≥ L), h = C θ̇ (n, ≥ L), with the B, G left in ws by `_bcg`."""
     (_, e, o, cm, iw, jv, pw, db, dv, wk, lo, rhs, y, r, rj, rq, qw, dqw, tw, fw, bw, cw, gw, dgw, aw) = ws
-    _dyn._rhs(lanes, tau, dq, cw, gw, rhs)
+    _dyn._bias_rhs(lanes, tau, h, gw, rhs)
     _dyn._solve_spd(lanes, bw, rhs, fw, out, lo, y)
 
 
@@ -158,6 +159,7 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
     q, dq = np.empty((n, width)), np.empty((n, width))
     qp, dqp = np.empty((n, width)), np.empty((n, width))
     k1, k2 = np.empty((n, width)), np.empty((n, width))
+    hq = np.empty((n, width))                          # h = C θ̇ of the last model evaluation
     u, tau, glaw = np.zeros((n, width)), np.empty((n, width)), np.empty((n, width))
     ring = np.empty((delay + 1, n, width))            # delay > 0: τ of the last delay + 1 samples, by k % (delay+1)
     for j in range(delay + 1):
@@ -179,6 +181,7 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
     s_iae, s_ise, s_itae, s_itse = np.zeros(width), np.zeros(width), np.zeros(width), np.zeros(width)
     s_l, s_lde = np.zeros(width), np.zeros(width)
     bad = np.zeros(width)
+    a_sum, q_sum, v_sum = np.zeros(width), np.zeros(width), np.zeros(width)    # per-lane sums over the joints
     arm = np.empty(width)                              # arm index (float: swapped with the other lane arrays)
     for l in range(width):
         arm[l] = lo_arm + min(l, count - 1)
@@ -219,9 +222,9 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
         # sample k: θ_k, θ̇_k; the law (and the plant's first stage) at this state
         if k < steps:
             if integrator == HEUN or k == 0:
-                _bcg(lanes, ws, q, dq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity)
-            else:       # VERLET: B, G (and ∂B/∂q) of θ_k are those of the last evaluation; C at the new θ̇_k
-                _dyn._coriolis(lanes, db, ws[10], dq, ws[21])
+                _bcg(lanes, ws, q, dq, hq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity)
+            else:       # VERLET: B, G (and ∂B/∂q) of θ_k are those of the last evaluation; C θ̇ at the new θ̇_k
+                _dyn._coriolis_vector(lanes, db, dq, ws[10], hq)
             if law_code == 0:
                 if own_gravity:
                     _gravity_only(lanes, wsc, qr, kind, joint_xyz, joint_rot, axis, mass_c, com_c, inertia_c,
@@ -240,51 +243,60 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
                     for l in range(L):
                         newest[i, l] = tau[i, l]
                 acting = ring[(k + 1) % (delay + 1)]
-        # indices at sample k (e = θd − θ, ė = −θ̇); ë of sample k−1 by np.gradient's formulas
+        # indices at sample k (e = θd − θ, ė = −θ̇); ë of sample k−1 by np.gradient's formulas. Joint loops outside,
+        # lane loops inside (they vectorise); each lane's sums over the joints are added in joint order as before.
         weight = 0.5 if (k == 0 or k == steps) else 1.0
         tk = k * h
         for l in range(L):
-            a_sum = 0.0
-            q_sum = 0.0
-            v_sum = 0.0
-            for i in range(n):
-                e = qd[i] - qr[i, l]
-                a_sum += abs(e)
-                q_sum += e * e
-                v_sum += dqr[i, l] * dqr[i, l]
-            s_iae[l] += weight * a_sum
-            s_ise[l] += weight * q_sum
-            s_itae[l] += weight * tk * a_sum
-            s_itse[l] += weight * tk * q_sum
-            s_lde[l] += weight * math.sqrt(v_sum)
-            if not (q_sum < 1e300 and v_sum < 1e300):
-                bad[l] = 1.0
-            if k == steps:
-                out[int(arm[l]), 6] = metrics.J0_WEIGHT * q_sum
+            a_sum[l] = 0.0
+            q_sum[l] = 0.0
+            v_sum[l] = 0.0
+        for i in range(n):
+            qdi = qd[i]
+            for l in range(L):
+                e = qdi - qr[i, l]
+                a_sum[l] += abs(e)
+                q_sum[l] += e * e
+                v_sum[l] += dqr[i, l] * dqr[i, l]
+        for l in range(L):
+            s_iae[l] += weight * a_sum[l]
+            s_ise[l] += weight * q_sum[l]
+            s_itae[l] += weight * tk * a_sum[l]
+            s_itse[l] += weight * tk * q_sum[l]
+            s_lde[l] += weight * math.sqrt(v_sum[l])
+            bad[l] = max(bad[l], 0.0 if (q_sum[l] < 1e300 and v_sum[l] < 1e300) else 1.0)
+        if k == steps:
+            for l in range(L):
+                out[int(arm[l]), 6] = metrics.J0_WEIGHT * q_sum[l]
         if k >= 1:
             # ë at sample k−1: central (k−1 ≥ 1) or forward (k−1 = 0) difference of ė
             for l in range(L):
-                acc2 = 0.0
-                v2 = 0.0
-                for i in range(n):
+                a_sum[l] = 0.0                    # Σ ë² (scratch)
+                v_sum[l] = 0.0                    # Σ ė² at k−1
+            for i in range(n):
+                for l in range(L):
                     de_new = -dqr[i, l]
                     if k == 1:
                         dde = (de_new - de_cur[i, l]) / h
                     else:
                         dde = (de_new - de_prev[i, l]) / (2.0 * h)
-                    acc2 += dde * dde
-                    v2 += de_cur[i, l] * de_cur[i, l]
-                w = 0.5 if k == 1 else 1.0
-                s_l[l] += w * math.sqrt(v2 + acc2)
-                if k == steps:      # last sample: backward difference
-                    acc2 = 0.0
-                    v2 = 0.0
-                    for i in range(n):
+                    a_sum[l] += dde * dde
+                    v_sum[l] += de_cur[i, l] * de_cur[i, l]
+            w = 0.5 if k == 1 else 1.0
+            for l in range(L):
+                s_l[l] += w * math.sqrt(v_sum[l] + a_sum[l])
+            if k == steps:      # last sample: backward difference
+                for l in range(L):
+                    a_sum[l] = 0.0
+                    v_sum[l] = 0.0
+                for i in range(n):
+                    for l in range(L):
                         de_new = -dqr[i, l]
                         dde = (de_new - de_cur[i, l]) / h
-                        acc2 += dde * dde
-                        v2 += de_new * de_new
-                    s_l[l] += 0.5 * math.sqrt(v2 + acc2)
+                        a_sum[l] += dde * dde
+                        v_sum[l] += de_new * de_new
+                for l in range(L):
+                    s_l[l] += 0.5 * math.sqrt(v_sum[l] + a_sum[l])
         for i in range(n):
             for l in range(L):
                 de_prev[i, l] = de_cur[i, l]
@@ -298,8 +310,8 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
                     rec_u[s, k, i] = u[i, l]       # at k = N: the last command, held
         if k == steps:
             break
-        # one step over the period with τ_k held: k1 at the sample (B, C, G from above), k2 after the predictor
-        _accel(lanes, ws, acting, dq, k1)
+        # one step over the period with τ_k held: k1 at the sample (B, h, G from above), k2 after the predictor
+        _accel(lanes, ws, acting, hq, k1)
         if integrator == HEUN:
             for i in range(n):
                 for l in range(L):
@@ -311,8 +323,8 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
                     qn = q[i, l] + h * dq[i, l] + 0.5 * h * h * k1[i, l]
                     qp[i, l] = min(max(qn, lower[i]), upper[i])
                     dqp[i, l] = dq[i, l] + h * k1[i, l]
-        _bcg(lanes, ws, qp, dqp, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity)
-        _accel(lanes, ws, acting, dqp, k2)
+        _bcg(lanes, ws, qp, dqp, hq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity)
+        _accel(lanes, ws, acting, hq, k2)
         for i in range(n):
             for l in range(L):
                 if integrator == HEUN:
