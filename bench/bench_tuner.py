@@ -5,16 +5,24 @@ Prints, for the paper's budget (5 criteria × population 100 × 90 generations o
   * the per-individual baseline measured in the same run: one gain set at a time through the driver's Plant
     (RK4, 1 substep per period) + the controller's numpy law in a Python loop over the samples — the
     "per-individual RK4 loop" of the issue — timed on a few rollouts and extrapolated to the budget;
-  * the speed-up, peak memory (ru_maxrss) and the tuned cost vs the Table III gains' cost per criterion.
+  * the speed-up, peak memory (ru_maxrss) and the tuned cost vs the Table III gains' cost per criterion;
+  * `omx_tuner --all` itself as a user runs it (a process: start-up, the five runs, Table III rows, YAMLs, plots),
+    wall time against the issue's 30 s target. This host's speed varies by up to ~1.7x from one minute to the
+    next (other tenants): compare the speed-up over the baseline measured in the same run, not wall times across
+    runs.
 
     python bench/bench_tuner.py [--population 100] [--generations 90] [--baseline-rollouts 3] [--integrator verlet]
 """
 from __future__ import annotations
 
 import argparse
+import re
 import resource
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -83,6 +91,21 @@ def main() -> int:
     print(f"peak memory (max RSS): {peak_mib:.0f} MiB")
     beaten = sum(1 for _, t, p, _ in rows if t <= p)
     print(f"tuned cost <= Table III cost: {beaten}/5")
+
+    # the CLI as a user runs it (same settings), in its own process
+    tuner = Path(sys.executable).with_name("omx_tuner")
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        done = subprocess.run([str(tuner), "--all", "--population", str(args.population), "--generations",
+                               str(args.generations), "--output-dir", out], capture_output=True, text=True)
+        process_s = time.perf_counter() - start
+    own = re.search(r"--all: ([0-9.]+) s wall", done.stdout)
+    if done.returncode != 0 or own is None:
+        print(f"omx_tuner --all failed (exit {done.returncode}): {done.stderr.strip()[-300:]}")
+        return 1
+    print(f"omx_tuner --all (CLI): {float(own.group(1)):.1f} s wall by its own clock, {process_s:.1f} s for the "
+          f"process (start-up and plots included); issue 8 target <= 30 s: "
+          f"{'met' if process_s <= 30.0 else 'not met'} in this run")
     return 0 if beaten == 5 else 1
 
 
