@@ -356,6 +356,24 @@ def _mass_matrix_derivative(lanes, mass, e, jv, pw, db, dv, wk):
 
 
 @nb.njit(**_LANE)
+def _db_dq(lanes, db, dq, t):
+    """t[k] = ∂B/∂q_k q̇ (t[k, i, l] = Σ_j ∂b_ij/∂q_k q̇_j, summed in j order), t (n, n, L); t[0] = 0 (∂B/∂q_0 = 0,
+    see `_mass_matrix_derivative`). Shared by `_coriolis` and `_coriolis_vector`."""
+    L = len(lanes)
+    n = dq.shape[0]
+    for i in range(n):
+        for l in range(L):
+            t[0, i, l] = 0.0
+    for k in range(1, n):
+        for i in range(n):
+            for l in range(L):
+                t[k, i, l] = 0.0
+            for j in range(n):
+                for l in range(L):
+                    t[k, i, l] += db[k, i, j, l] * dq[j, l]
+
+
+@nb.njit(**_LANE)
 def _coriolis(lanes, db, u, dq, out):
     """C of seed 000 eqs. (48)-(49) from db[k] = ∂B/∂q_k: c_ij = Σ_k ½(∂b_ij/∂q_k + ∂b_ik/∂q_j − ∂b_jk/∂q_i) q̇_k
     = ½ (Ḃ_ij + u_ji − u_ij) with Ḃ = Σ_k ∂B/∂q_k q̇_k and u_ji = (∂B/∂q_j q̇)_i. ∂B/∂q_0 = 0 (see above).
@@ -371,13 +389,7 @@ def _coriolis(lanes, db, u, dq, out):
             for j in range(n):
                 for l in range(L):
                     out[i, j, l] += dq[k, l] * db[k, i, j, l]
-    for j in range(n):
-        for i in range(n):
-            for l in range(L):
-                u[j, i, l] = 0.0
-            for k in range(n):
-                for l in range(L):
-                    u[j, i, l] += db[j, i, k, l] * dq[k, l]
+    _db_dq(lanes, db, dq, u)
     for i in range(n):
         for j in range(n):
             for l in range(L):
@@ -388,21 +400,12 @@ def _coriolis(lanes, db, u, dq, out):
 def _coriolis_vector(lanes, db, dq, t, out):
     """h = C(q, q̇) q̇ of seed 000 eqs. (48)-(49) without C: with t_k = ∂B/∂q_k q̇ (t[k, i] = Σ_j ∂b_ij/∂q_k q̇_j),
     h_i = Σ_jk c_ijk q̇_j q̇_k = Σ_k q̇_k t[k, i] − ½ q̇ · t[i] (the two first Christoffel terms are equal under the
-    sum). ∂B/∂q_0 = 0 (see `_mass_matrix_derivative`): t[0] = 0. About half the operations of `_coriolis` and the
+    sum), t from `_db_dq`. About half the operations of `_coriolis` and the
     product C q̇; the rollout kernel's plant (tuner/rollout.py) needs only h. dq (n, L), out (n, L), t (n, n, L)
     scratch."""
     L = len(lanes)
     n = dq.shape[0]
-    for i in range(n):
-        for l in range(L):
-            t[0, i, l] = 0.0
-    for k in range(1, n):
-        for i in range(n):
-            for l in range(L):
-                t[k, i, l] = 0.0
-            for j in range(n):
-                for l in range(L):
-                    t[k, i, l] += db[k, i, j, l] * dq[j, l]
+    _db_dq(lanes, db, dq, t)
     for i in range(n):
         for l in range(L):
             out[i, l] = 0.0
