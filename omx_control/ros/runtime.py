@@ -570,14 +570,40 @@ def message_type(type_name: str) -> type:
 _WIRE_CHECKS: dict = {}
 
 
-def _wire(names: Sequence[str], fields: Sequence[str]):
-    """A JointStateWire for this layout if it passed its check against rclpy.serialization (cached per
-    process), else None (the callers then use ordinary messages)."""
-    wire = JointStateWire(names, fields)
-    key = (tuple(wire.names), wire.fields)
+def _checked(wire, key):
+    """`wire` (a codec of omx_control.ros.wire) if it passed its check against rclpy.serialization (`verify`,
+    cached per process under `key`), else None (the callers then use ordinary messages)."""
     if key not in _WIRE_CHECKS:
         _WIRE_CHECKS[key] = wire.verify()
     return wire if _WIRE_CHECKS[key] is None else None
+
+
+def _wire(names: Sequence[str], fields: Sequence[str]):
+    """A checked JointStateWire for this layout, or None."""
+    wire = JointStateWire(names, fields)
+    return _checked(wire, (tuple(wire.names), wire.fields))
+
+
+def _read_raw(wire, data, msg_type):
+    """Raw bytes of one message -> (decoded, message, reason), exactly one of them not None: `wire.decode(data)`
+    by the codec; else the message by rclpy's reader (bytes in another data representation, or no codec: wire
+    None); else why nothing can read them (codec limits, beyond wire.MAX_MESSAGE_BYTES, not a serialized
+    message). Work is bounded by MAX_MESSAGE_BYTES."""
+    if wire is not None:
+        try:
+            return wire.decode(data), None, None
+        except OtherRepresentation:
+            pass                          # another data representation: rclpy's reader below
+        except WireError as err:
+            return None, None, str(err)
+    if len(data) > MAX_MESSAGE_BYTES:
+        return None, None, f"oversized message: {len(data)} bytes, at most {MAX_MESSAGE_BYTES} read"
+    if not known_representation(data):
+        return None, None, "not a serialized message"
+    try:
+        return None, deserialize_message(data, msg_type), None
+    except Exception as exc:  # noqa: BLE001 - unreadable bytes are bad input, not a crash
+        return None, None, f"not a serialized {msg_type.__name__} ({_one_line(exc)})"
 
 
 class JointStatePublisher:
@@ -625,21 +651,9 @@ class JointStateSubscription:
     def read(self, data) -> Sample:
         """Bytes of one message -> Sample; bytes nothing can read (or beyond the wire limits) -> a Sample with
         `name` None and the reason in `frame_id`. Work is bounded by wire.MAX_MESSAGE_BYTES."""
-        if self.wire is not None:
-            try:
-                return self.wire.decode(data)
-            except OtherRepresentation:
-                pass                          # another data representation: rclpy's reader below
-            except WireError as err:
-                return _unreadable(str(err))
-        if len(data) > MAX_MESSAGE_BYTES:
-            return _unreadable(f"oversized message: {len(data)} bytes, at most {MAX_MESSAGE_BYTES} read")
-        if not known_representation(data):
-            return _unreadable("not a serialized message")
-        try:
-            msg = deserialize_message(data, JointState)
-        except Exception as exc:  # noqa: BLE001 - unreadable bytes are bad input, not a crash
-            return _unreadable(f"not a serialized JointState ({_one_line(exc)})")
+        sample, msg, reason = _read_raw(self.wire, data, JointState)
+        if msg is None:
+            return sample if reason is None else _unreadable(reason)
         stamp = msg.header.stamp
         sample = Sample(stamp.sec, stamp.nanosec, msg.header.frame_id, list(msg.name),
                         np.asarray(msg.position, dtype=float), np.asarray(msg.velocity, dtype=float),
@@ -728,12 +742,8 @@ _NO_VALUES = np.empty(0)
 
 # --------------------------------------------------------------------------- Float64MultiArray fast paths
 def _array_wire(n: int) -> Optional[Float64ArrayWire]:
-    """A Float64ArrayWire for n values if it passed its check against rclpy.serialization (cached per process),
-    else None (the callers then use ordinary messages)."""
-    key = ("std_msgs/Float64MultiArray", int(n))
-    if key not in _WIRE_CHECKS:
-        _WIRE_CHECKS[key] = Float64ArrayWire(n).verify()
-    return Float64ArrayWire(n) if _WIRE_CHECKS[key] is None else None
+    """A checked Float64ArrayWire for n values, or None."""
+    return _checked(Float64ArrayWire(n), ("std_msgs/Float64MultiArray", int(n)))
 
 
 class Float64ArrayPublisher:
@@ -774,21 +784,9 @@ class Float64ArrayReader:
         self.wire = _array_wire(n)
 
     def read(self, data):
-        if self.wire is not None:
-            try:
-                return self.wire.decode(data), None
-            except OtherRepresentation:
-                pass                          # another data representation: rclpy's reader below
-            except WireError as err:
-                return None, str(err)
-        if len(data) > MAX_MESSAGE_BYTES:
-            return None, f"oversized message: {len(data)} bytes, at most {MAX_MESSAGE_BYTES} read"
-        if not known_representation(data):
-            return None, "not a serialized message"
-        try:
-            msg = deserialize_message(data, Float64MultiArray)
-        except Exception as exc:  # noqa: BLE001 - unreadable bytes are bad input, not a crash
-            return None, f"not a serialized Float64MultiArray ({_one_line(exc)})"
+        values, msg, reason = _read_raw(self.wire, data, Float64MultiArray)
+        if msg is None:
+            return values, reason
         values = np.asarray(msg.data, dtype=float)
         if values.size > MAX_JOINTS:
             return None, f"{values.size} values: at most {MAX_JOINTS} read"
