@@ -28,6 +28,7 @@ PUBLISHER = "test/helpers/bag_publisher.py"
 RATE = 1000
 SECONDS = 10.0
 STEP_AT = 2.0
+STALL_S = 0.25            # s the recorder is stopped inside the lockstep step
 
 
 # ------------------------------------------------------------------------------------------ helpers
@@ -363,7 +364,8 @@ def test_lockstep_pi4_step_recorded_and_analysed_matches_the_probe(tmp_path):
     """Driver (lockstep 4 kHz) + controller with seed 000's ISE gains, recorder on joint_states/reference/goal,
     the π/4 step: omx_analyze finds the step (from the goal message), its ISE over [t0, t0 + 1 s] equals
     metrics.performance_indices on the probe's arrays (rel 1e-6) and Table IV's ISE row 0.1280 within 10 %,
-    and the bag holds every joint_states sample the probe saw between t0 and tf."""
+    and the bag holds every joint_states sample the probe saw between t0 and tf, and every sample of the window on
+    both topics although the recorder was stopped (SIGSTOP) for STALL_S inside it."""
     from conftest import Proc
     from test_controller_driver import GAINS, RATE as LOOP_RATE, STEP, Loop
     from omx_control.ros.runtime import stamp_to_ns
@@ -380,7 +382,14 @@ def test_lockstep_pi4_step_recorded_and_analysed_matches_the_probe(tmp_path):
         # reader matched later gets the latched goal late (seen in CI: labelled "reference")
         assert loop.probe.wait_for_subscribers(loop.goal_pub, count=2, timeout=60), "recorder never matched goal"
         loop.goal(STEP)
-        loop.run_for(1.3)
+        loop.run_for(0.1)
+        # a recorder stalled inside the window (GC, a chunk write, a busy host: CI lost 140 references once) must
+        # lose nothing: the writers keep runtime.SAMPLE_HISTORY_S of samples (a 100-deep reference writer lost
+        # 301 of them to a 0.5 s stop here), and the 0.25 s stop is a few hundred lockstep samples on this host
+        recorder.send_signal(signal.SIGSTOP)
+        time.sleep(STALL_S)
+        recorder.send_signal(signal.SIGCONT)
+        loop.run_for(1.2)
         assert recorder.stop(timeout=20) == 0, recorder.stderr
     finally:
         assert loop.close() == [0, 0]

@@ -503,7 +503,7 @@ def test_an_import_error_caused_by_the_startup_interrupt_exits_0_quietly():
     assert out.returncode == 1 and "ImportError: no such module" in out.stderr
 
 
-def test_the_driver_s_state_history_covers_a_quarter_second_at_its_rate():
+def test_the_sample_writers_history_covers_a_quarter_second_at_their_rate():
     """runtime.sample_qos (the driver's joint_states and clock writers): KEEP_LAST drops the oldest sample even when a
     reliable reader (omx_recorder) has not acknowledged it, so the history is SAMPLE_HISTORY_S = 0.25 s of samples:
     1000 at the lockstep 4 kHz (100, 25 ms, lost 50 states of a recorded step once under load), 250 at 1 kHz, never
@@ -512,6 +512,9 @@ def test_the_driver_s_state_history_covers_a_quarter_second_at_its_rate():
     from omx_control.ros import runtime
     assert runtime.SAMPLE_HISTORY_S == 0.25
     assert [runtime.sample_qos(rate).depth for rate in (4000, 1000, 100, 4001)] == [1000, 250, 100, 1001]
-    qos = runtime.sample_qos(4000)
-    assert (qos.history, qos.reliability, qos.durability) == (HistoryPolicy.KEEP_LAST, ReliabilityPolicy.RELIABLE,
-                                                              DurabilityPolicy.VOLATILE)
+    # the controller's per-sample writers (goal_current, goal_effort, reference, forward commands): the same history at
+    # 4 kHz (built before the driver's rate is known; 100 deep, a recorder stalled 0.25 s lost 41 references)
+    assert runtime.COMMAND_QOS.depth == 1000
+    for qos in (runtime.sample_qos(4000), runtime.COMMAND_QOS):
+        assert (qos.history, qos.reliability, qos.durability) == (HistoryPolicy.KEEP_LAST, ReliabilityPolicy.RELIABLE,
+                                                                  DurabilityPolicy.VOLATILE)

@@ -29,7 +29,8 @@ Contents:
   (`wire.JointStateWire`), with ordinary messages as the fallback;
   `message_type("sensor_msgs/msg/JointState")` → the message class.
 - `ThrottledWarnings`: hot-path-free warnings (record a reason, a 1 Hz steady timer logs it).
-- `SENSOR_QOS`, `COMMAND_QOS` (reliable, depth 100), `LATCHED_QOS` (goal publishers),
+- `SENSOR_QOS` (reliable, depth 100), `sample_qos(rate)` (the driver's writers: 0.25 s of samples),
+  `COMMAND_QOS` (reliable, 0.25 s at 4 kHz), `LATCHED_QOS` (goal publishers),
   `GOAL_QOS` (goal subscribers: matches volatile and latched publishers).
 
 Signals: importing the `omx_control.ros` package (so this module too) installs start-up handlers for
@@ -121,9 +122,14 @@ def sample_qos(rate_hz: float) -> QoSProfile:
 #: COMMAND_QOS for its commands: there a lost command costs a command_timeout.)
 NEWEST_QOS = QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST,
                         reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-#: goal_current / goal_effort / reference: same reasoning as SENSOR_QOS (one command per sample).
-COMMAND_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: goal_current / goal_effort / reference / forward commands (one message per sample): reliable and volatile like
+#: SENSOR_QOS, with the history sample_qos gives at seed 000's 4 kHz (1000, the fastest rate the project runs: the
+#: controller is built before it knows the driver's rate). A reliable reader of them (omx_recorder) stalled longer
+#: than the history loses commands: 100 deep, a lockstep bag lost 140 references of its step in CI once, and a
+#: recorder stopped for 0.25 s inside the step lost 41 (test_bags). Stale commands cost nothing: the lockstep driver
+#: answers by stamp, the realtime driver reads NEWEST_QOS (best effort, no repeats).
+COMMAND_HISTORY_RATE_HZ = 4000.0
+COMMAND_QOS = sample_qos(COMMAND_HISTORY_RATE_HZ)
 #: Publisher side of goal / goal_pose / trajectory (omx_goal): the last goal is kept (transient
 #: local), so a subscriber that also asks for TRANSIENT_LOCAL and joins later still gets it.
 #: Caution: a TRANSIENT_LOCAL *subscription* does not match a VOLATILE publisher (DDS: offered
