@@ -371,6 +371,43 @@ def test_tuned_ise_yaml_on_driver_and_controller_gives_the_predicted_indices_wit
           "predicted:", {k: round(predicted[k], 5) for k in ("IAE", "ISE", "ITAE", "ITSE")})
 
 
+STOP_TASK = StepTask(q0=(0.0, 0.0, -0.7, 0.0))   # joint3's goal −1.485 rad, 0.015 rad inside its −1.5 rad stop
+
+
+@pytest.mark.parametrize("integrator", ["verlet", "heun"])
+def test_fast_engine_holds_a_joint_on_its_stop_like_the_plant(integrator):
+    """Joint limits (omx_sim_driver.plant: inelastic stop; a joint resting on a stop and pushed outward is held, the
+    free joints follow B_ff θ̈_f = (τ − C θ̇ − G)_f): from q0 = (0, 0, −0.7, 0) the ISE, ITAE and ITSE sets overshoot
+    joint3 onto its −1.5 rad stop. The fast kernel (`_hold_at_stops`, decided per 4 kHz sample) agrees with the
+    Plant (RK4 at 20 kHz, decided per substep): indices within 0.5 % (measured 0.25 / 0.37 / 0.30 %), θ within
+    5e-3 rad (2.0-2.5e-3), joint3 on its stop for 148 / 227 / 164 samples in the plant, 151 / 230 / 167 here.
+    Clamping alone (the kernel before) gave 35 / 83 / 34 samples, 0.07 / 0.05 / 0.08 rad and 6.2 / 1.5 / 8.4 %."""
+    sets = [CRITERIA.index(c) for c in ("ise", "itae", "itse")]
+    ref = plant_rollout(STOP_TASK, KP[sets], KD[sets], substeps=5, record=True)
+    got = FastRollout(STOP_TASK, integrator=integrator)(KP[sets], KD[sets], record=True)
+    at_stop = lambda r: np.count_nonzero(r.q[:, :, 2] <= ROBOT.lower[2], axis=1)      # noqa: E731
+    assert at_stop(ref).tolist() == [148, 227, 164]
+    assert np.abs(at_stop(got) - at_stop(ref)).max() <= 5
+    assert np.abs(got.q - ref.q).max() < 5e-3
+    for key in ("IAE", "ISE", "ITAE", "ITSE", "L"):
+        assert got.indices[key] == pytest.approx(ref.indices[key], rel=5e-3), key
+
+
+def test_a_held_lane_leaves_the_other_lanes_of_its_chunk_alone():
+    """The held set is per lane (the free mask of `_dyn._solve_spd`) and freed after each period: the five Table III
+    sets from STOP_TASK's q0 in one chunk (ISE, ITAE and ITSE reach joint3's stop, IAE and PTL do not) give bit for
+    bit the indices and samples of five separate runs."""
+    fast = FastRollout(STOP_TASK, threads=1)
+    together = fast(KP, KD, record=True)
+    for j in range(len(CRITERIA)):
+        alone = fast(KP[j:j + 1], KD[j:j + 1], record=True)
+        assert np.array_equal(alone.q[0], together.q[j]), CRITERIA[j]
+        for key in ("IAE", "ISE", "ITAE", "ITSE", "L", "J0"):
+            assert alone.indices[key][0] == together.indices[key][j], (CRITERIA[j], key)
+    reached = np.any(together.q[:, :, 2] <= ROBOT.lower[2], axis=1)
+    assert reached.tolist() == [False, True, True, True, False]
+
+
 @pytest.mark.parametrize("delay", [1, 2])
 def test_command_delay_in_the_fast_kernel_matches_the_plant_engine(delay):
     """`--delay D` (StepTask.delay_periods): the command of sample k acts over period k + D, the law's holding

@@ -12,7 +12,9 @@ Two engines, one plant:
        ideal_joint_torque`; the joint torque τ_k is held over the period (ideal motor, DESIGN §6);
     3. one step of M θ̈ + C θ̇ + G = τ_k (seed 000 eq. 44) over T (`INTEGRATORS`): k1 = θ̈ at the sample reuses
        step 1's B, h, G — the law's G(θ_k) is the plant's first stage —, k2 = θ̈ at the predictor; then the
-       joint limits as the plant applies them (inelastic stop: clamp, outward velocity 0).
+       joint limits as the plant applies them: a joint resting on a stop and pushed outward at the sample is held
+       over the period (reduced dynamics of the free joints, `_hold_at_stops`), and after the step an inelastic
+       stop (clamp, outward velocity 0).
   `verlet` (default) evaluates the model once per period, `heun` twice. Measured on the five Table III sets at
   4 kHz against the RK4 reference below: verlet within 0.15 % (J0; 0.04 % the other indices), heun 0.03 %
   (test_tuner.py allows 0.5 %). Early abort (`_chunk`): an arm whose running criterion passes a threshold
@@ -28,9 +30,9 @@ t_k = k T, k = 0..N (N = duration · rate) with e = θd − θ, ė = −θ̇ (se
 (second-order central differences, one-sided at the ends), trapezoidal rule: the fast kernel accumulates the
 same sums while it runs (test: equal to metrics' on the recorded signals to 1e-9).
 
-Known difference to the driver's Plant: at a joint limit the Plant holds a joint pushed outward (reduced
-dynamics of the free joints); the fast kernel only clamps the position and zeroes the outward velocity. The
-π/4 step stays inside the limits for every gain set the GA keeps.
+Joint limits as the driver's Plant: a joint resting on a stop and pushed outward is held (reduced dynamics of the
+free joints), decided once per period at the sample (the Plant decides per substep, with the same rule); a joint
+reaching a stop is clamped with its outward velocity zeroed.
 """
 from __future__ import annotations
 
@@ -120,6 +122,38 @@ def _swap_lanes(a, b, arrays2, arrays1, db, bw):
             bw[i, j, a], bw[i, j, b] = bw[i, j, b], bw[i, j, a]
             for m in range(n):
                 db[i, j, m, a], db[i, j, m, b] = db[i, j, m, b], db[i, j, m, a]
+
+
+@nb.njit(**_JIT)
+def _hold_at_stops(lanes, ws, tau, q, dq, hq, k1, lower, upper):
+    """The plant's held joints (omx_sim_driver.plant._integrate_arms): a joint resting on a stop (θ at the bound,
+    θ̇ not away from it) whose θ̈ in k1 points outward is held for the period — θ̇ = 0, θ̈ = 0 in every stage (the
+    free mask ws[19], False there) — and the free joints follow the reduced dynamics B_ff θ̈_f = (τ − h − G)_f
+    (`_dyn._solve_spd`); k1 is solved again until the held set no longer changes (each joint changes at most
+    once: it only gets held). Returns whether any joint is held (the caller frees them after the period).
+    B, ∂B/∂q, G in ws are at θ_k; h = C θ̇ is redone if a held joint's θ̇ was not already 0."""
+    L = len(lanes)
+    n = q.shape[0]
+    fw, db = ws[19], ws[7]
+    held = False
+    for _it in range(n):
+        changed = False
+        moved = False
+        for i in range(n):
+            for l in range(L):
+                if fw[i, l] and ((q[i, l] <= lower[i] and dq[i, l] <= 0.0 and k1[i, l] < 0.0)
+                                 or (q[i, l] >= upper[i] and dq[i, l] >= 0.0 and k1[i, l] > 0.0)):
+                    fw[i, l] = False
+                    moved = moved or dq[i, l] != 0.0
+                    dq[i, l] = 0.0
+                    changed = True
+        if not changed:
+            break
+        held = True
+        if moved:
+            _dyn._coriolis_vector(lanes, db, dq, ws[10], hq)
+        _accel(lanes, ws, tau, hq, k1)
+    return held
 
 
 CHUNKS_PER_THREAD = 1
@@ -312,6 +346,7 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
             break
         # one step over the period with τ_k held: k1 at the sample (B, h, G from above), k2 after the predictor
         _accel(lanes, ws, acting, hq, k1)
+        held = _hold_at_stops(lanes, ws, acting, q, dq, hq, k1, lower, upper)
         if integrator == HEUN:
             for i in range(n):
                 for l in range(L):
@@ -342,6 +377,10 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
                         vn = 0.0
                 q[i, l] = qn
                 dq[i, l] = vn
+        if held:
+            for i in range(n):
+                for l in range(L):
+                    fw[i, l] = True
     for l in range(L):
         s = int(arm[l])
         out[s, 0] = h * s_iae[l]
