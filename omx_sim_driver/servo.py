@@ -298,64 +298,69 @@ def dc_current_step(current_a, goal_current_a, velocity_rad_s, dt_s, resistance_
 
 @nb.njit(cache=True, nogil=True)
 def _dc_step_kernel(i0, goal, dq, r, ind, kb, beta, v, dt, saturate, i_end, i_mean, slope):
-    """Element loop of `dc_current_step` (flat arrays): exact exponential pieces, at most three."""
+    """Element loop of `dc_current_step` (flat arrays)."""
     for k in range(i0.size):
-        emf = kb[k] * dq[k]
-        rb = r[k] + beta[k]
-        a_lin = rb / ind[k]
-        i_lin = (beta[k] * goal[k] - emf) / rb
-        i = i0[k]
-        if not saturate:
-            i_end[k] = i_lin + (i - i_lin) * math.exp(-a_lin * dt)
-            i_mean[k] = i_lin + (i - i_lin) * (-math.expm1(-a_lin * dt)) / (a_lin * dt)
-            slope[k] = -kb[k] / rb
-            continue
-        lo = goal[k] - v[k] / beta[k]       # below lo the loop asks for more than +V: u = +V
-        hi = goal[k] + v[k] / beta[k]       # above hi: u = -V
-        a_sat = r[k] / ind[k]
-        i_pos = (v[k] - emf) / r[k]         # equilibrium of the u = +V piece
-        i_neg = (-v[k] - emf) / r[k]
-        i_eq = i_pos if i_lin < lo else (i_neg if i_lin > hi else i_lin)
-        remaining = dt
-        charge = 0.0
-        for _piece in range(3):
-            # the piece I is on; on a boundary, the side towards the equilibrium
-            pos = i < lo or (i == lo and i_eq < lo)
-            neg = i > hi or (i == hi and i_eq > hi)
-            has_bound = False
-            bound = 0.0
-            if pos:
-                rate, target = a_sat, i_pos
-                if target > lo:
-                    has_bound, bound = True, lo
-            elif neg:
-                rate, target = a_sat, i_neg
-                if target < hi:
-                    has_bound, bound = True, hi
-            else:
-                rate, target = a_lin, i_lin
-                if target > hi:
-                    has_bound, bound = True, hi
-                elif target < lo:
-                    has_bound, bound = True, lo
-            cross = False
-            tau = remaining
-            if has_bound:
-                ratio = (i - target) / (bound - target)
-                if ratio >= 1.0:
-                    t_cross = math.log(ratio) / rate
-                    if t_cross < remaining:
-                        cross, tau = True, t_cross
-            decay = -math.expm1(-rate * tau)
-            charge += target * tau + (i - target) * decay / rate
-            i = bound if cross else target + (i - target) * (1.0 - decay)
-            remaining -= tau
-            if not cross:
-                break
-        i_end[k] = i
-        i_mean[k] = charge / dt
-        saturated = i < lo or i > hi or (i == lo and i_eq < lo) or (i == hi and i_eq > hi)
-        slope[k] = -kb[k] / (r[k] if saturated else rb)
+        i_end[k], i_mean[k], slope[k] = dc_step(i0[k], goal[k], dq[k], r[k], ind[k], kb[k], beta[k], v[k], dt,
+                                                saturate)
+
+
+@nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def dc_step(i0, goal, dq, r, ind, kb, beta, v, dt, saturate):
+    """One servo of `dc_current_step`, scalars: (I at the end, mean I, ∂I_eq/∂q̇) after dt with the goal I* and
+    q̇ held; exact exponential pieces, at most three (v: supply voltage, used when `saturate`). The compiled
+    rollouts of the GA tuner call it per joint and sample."""
+    emf = kb * dq
+    rb = r + beta
+    a_lin = rb / ind
+    i_lin = (beta * goal - emf) / rb
+    i = i0
+    if not saturate:
+        return (i_lin + (i - i_lin) * math.exp(-a_lin * dt),
+                i_lin + (i - i_lin) * (-math.expm1(-a_lin * dt)) / (a_lin * dt), -kb / rb)
+    lo = goal - v / beta       # below lo the loop asks for more than +V: u = +V
+    hi = goal + v / beta       # above hi: u = -V
+    a_sat = r / ind
+    i_pos = (v - emf) / r      # equilibrium of the u = +V piece
+    i_neg = (-v - emf) / r
+    i_eq = i_pos if i_lin < lo else (i_neg if i_lin > hi else i_lin)
+    remaining = dt
+    charge = 0.0
+    for _piece in range(3):
+        # the piece I is on; on a boundary, the side towards the equilibrium
+        pos = i < lo or (i == lo and i_eq < lo)
+        neg = i > hi or (i == hi and i_eq > hi)
+        has_bound = False
+        bound = 0.0
+        if pos:
+            rate, target = a_sat, i_pos
+            if target > lo:
+                has_bound, bound = True, lo
+        elif neg:
+            rate, target = a_sat, i_neg
+            if target < hi:
+                has_bound, bound = True, hi
+        else:
+            rate, target = a_lin, i_lin
+            if target > hi:
+                has_bound, bound = True, hi
+            elif target < lo:
+                has_bound, bound = True, lo
+        cross = False
+        tau = remaining
+        if has_bound:
+            ratio = (i - target) / (bound - target)
+            if ratio >= 1.0:
+                t_cross = math.log(ratio) / rate
+                if t_cross < remaining:
+                    cross, tau = True, t_cross
+        decay = -math.expm1(-rate * tau)
+        charge += target * tau + (i - target) * decay / rate
+        i = bound if cross else target + (i - target) * (1.0 - decay)
+        remaining -= tau
+        if not cross:
+            break
+    saturated = i < lo or i > hi or (i == lo and i_eq < lo) or (i == hi and i_eq > hi)
+    return i, charge / dt, -kb / (r if saturated else rb)
 
 
 @nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
@@ -430,6 +435,14 @@ class ServoBank:
         self.reboot()
 
     # ----------------------------------------------------------------------------------------- registers
+    @property
+    def dc_motor_arrays(self):
+        """dc_motor: (R_a Ω, L H, K_b V·s/rad, β Ω, V_supply V or None when not saturated), each (n,), as
+        `motor_torque` passes them to `dc_current_step` (the GA tuner's compiled rollouts take the same)."""
+        if self.motor_model != "dc_motor":
+            raise ConfigError("dc_motor_arrays: the motor model is ideal")
+        return self._dc
+
     def reboot(self, index=None):
         """Reboot (all servos, or those selected by `index`): errors cleared, goal 0, watchdog re-armed, and
         torque enabled again as the driver does at start-up."""

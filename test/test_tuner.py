@@ -240,11 +240,32 @@ def test_cli_writes_a_params_file_header_and_sidecar(tmp_path, capsys):
     assert "Table III gains" in capsys.readouterr().out
 
 
+def test_cli_dc_motor_with_substeps_runs_the_fast_kernel_and_reports_both(tmp_path):
+    """`--motor-model dc_motor --substeps 5`: the header and the sidecar name the motor and the steps a period, and
+    the reported indices are the fast kernel's for that task (the plant engine's within 1e-4)."""
+    out = tmp_path / "ise_dc.yaml"
+    code = tuner_main(["--criterion", "ise", "--population", "8", "--generations", "2", "--duration", "0.3",
+                       "--motor-model", "dc_motor", "--substeps", "5", "--output", str(out), "--quiet"])
+    assert code == 0
+    header = [line for line in out.read_text().splitlines() if line.startswith("#")]
+    assert any("motor dc_motor" in line and "(5 step(s) a period)" in line for line in header), header
+    record = json.loads((tmp_path / "ise_dc.yaml.json").read_text())
+    assert record["plant"]["motor_model"] == "dc_motor" and record["plant"]["substeps"] == 5
+    kp, kd = report.read_gains(out)
+    task = StepTask(duration_s=0.3, motor_model="dc_motor", substeps=5)
+    again = FastRollout(task)(kp[None], kd[None]).indices
+    plant = plant_rollout(task, kp[None], kd[None]).indices
+    for key in ("IAE", "ISE", "ITAE", "ITSE"):
+        assert again[key][0] == record["indices"][key], key
+        assert plant[key][0] == pytest.approx(record["indices"][key], rel=1e-4), key
+
+
 @pytest.mark.parametrize("argv", [["--criterion", "xyz"], ["--criterion", "ise", "--population", "2"],
                                   ["--criterion", "ise", "--bounds-kd", "1", "0.5"], ["--rate", "100"],
                                   ["--criterion", "ise", "--law", "pid"], ["--criterion", "ise", "--rate", "-4"],
                                   ["--criterion", "ise", "--output", "/proc/no/such/dir/x.yaml"],
-                                  ["--criterion", "ise", "--robot", "no_such_robot"]])
+                                  ["--criterion", "ise", "--robot", "no_such_robot"],
+                                  ["--criterion", "ise", "--substeps", "0"]])
 def test_cli_bad_arguments_give_one_stderr_line_and_exit_2(argv):
     """DESIGN §3: bad arguments → one clear line on stderr, exit 2."""
     proc = subprocess.run([str(BIN / "omx_tuner"), *argv], capture_output=True, text=True, timeout=60)
@@ -406,6 +427,48 @@ def test_a_held_lane_leaves_the_other_lanes_of_its_chunk_alone():
             assert alone.indices[key][0] == together.indices[key][j], (CRITERIA[j], key)
     reached = np.any(together.q[:, :, 2] <= ROBOT.lower[2], axis=1)
     assert reached.tolist() == [False, True, True, True, False]
+
+
+DC_TASK = StepTask(motor_model="dc_motor")
+
+
+def test_fast_engine_dc_motor_matches_the_plant_engine_and_converges_with_substeps():
+    """`--motor-model dc_motor` on the fast kernel: seed 001 eq. (1) L İ + R_a I + K_b q̇ = u with the current loop
+    eq. (33) and the 12 V rail, by `servo.dc_step` per joint and integration step as ServoBank.motor_torque /
+    follow_velocity give it to the Plant. Table III sets, 4 kHz:
+    - one step a period (the driver's auto at 4 kHz) equals the plant engine at one RK4 step a period: integral
+      indices within 1e-4 (measured 7e-6), L within 1 % (0.57 %);
+    - with substeps = 5 both are converged: the fast kernel within 0.5 % of the Plant at 20 RK4 steps a period
+      (80 kHz) on IAE..ITSE and L (measured 2e-6 and 3.2e-4); at one step a period L is 5 % high (the back-EMF
+      damping of the voltage-saturated motor, K_t K_b / R_a = 0.80 N·m·s/rad, is stiff on the wrist joint);
+    - the electrical dynamics cost the paper's gains 44-48 % more ISE than the ideal motor (18 % for PTL)."""
+    from dataclasses import replace
+    converged = plant_rollout(DC_TASK, KP, KD, substeps=20).indices
+    one = FastRollout(DC_TASK)(KP, KD).indices
+    plant_one = plant_rollout(DC_TASK, KP, KD).indices
+    five = FastRollout(replace(DC_TASK, substeps=5))(KP, KD).indices
+    for key in ("IAE", "ISE", "ITAE", "ITSE"):
+        assert one[key] == pytest.approx(plant_one[key], rel=1e-4), key
+        assert five[key] == pytest.approx(converged[key], rel=5e-3), key
+    assert one["L"] == pytest.approx(plant_one["L"], rel=1e-2)
+    assert five["L"] == pytest.approx(converged["L"], rel=5e-3)
+    assert np.all(one["L"] / converged["L"] > 1.04)
+    ideal = FastRollout(TASK)(KP, KD).indices
+    assert (converged["ISE"] / ideal["ISE"]) == pytest.approx([1.443, 1.454, 1.445, 1.477, 1.183], abs=5e-3)
+
+
+def test_substeps_one_is_the_ideal_kernel_and_more_substeps_converge():
+    """StepTask.substeps (`--substeps`): 1 is the one step a period of the accuracy test above; 5 steps of the ideal
+    motor agree with the Plant at 20 kHz within 1e-4 (measured 1.2e-5) on IAE..ITSE and L; 0 or 101 are refused."""
+    from dataclasses import replace
+    from omx_control.tuner.rollout import check_task
+    five = FastRollout(replace(TASK, substeps=5))(KP, KD).indices
+    ref = plant_rollout(TASK, KP, KD, substeps=5).indices
+    for key in ("IAE", "ISE", "ITAE", "ITSE", "L"):
+        assert five[key] == pytest.approx(ref[key], rel=1e-4), key
+    for bad in (0, 101, 1.5):
+        with pytest.raises(ValueError, match="substeps must be a whole number 1..100"):
+            check_task(replace(TASK, substeps=bad))
 
 
 @pytest.mark.parametrize("delay", [1, 2])

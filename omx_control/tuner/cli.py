@@ -95,7 +95,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="plant payload(s) in kg at the end effector; several: minimise the worst cost "
                         "(the controller keeps the nominal model; default 0)")
     p.add_argument("--motor-model", choices=("ideal", "dc_motor"), default="ideal",
-                   help="servo motor model (default ideal, seed 000's; dc_motor runs the slower plant engine)")
+                   help="servo motor model (default ideal, seed 000's; dc_motor: seed 001's electrical dynamics, "
+                        "with --substeps 5 at 4 kHz)")
+    p.add_argument("--substeps", type=_count(1), default=1, metavar="N",
+                   help="integration steps per control period (default 1, the driver's at 4 kHz; dc_motor needs 5 "
+                        "at 4 kHz for L within 0.5 %% of a converged rollout)")
     p.add_argument("--quantize", action="store_true", help="the driver's quantize: reports in 4096 pulses/rev and 0.229 rpm, goal current in 2.69 mA")
     p.add_argument("--integrator", choices=("verlet", "heun"), default="verlet",
                    help="fast engine's integrator, one step per control period (default verlet: one model "
@@ -230,7 +234,7 @@ def _run(args) -> int:
 
     task = StepTask(robot=args.robot, rate_hz=args.rate, duration_s=args.duration, step_rad=args.step,
                     torque_limit_nm=args.torque_limit, law=args.law, motor_model=args.motor_model,
-                    quantize=args.quantize, delay_periods=args.delay)
+                    quantize=args.quantize, delay_periods=args.delay, substeps=args.substeps)
     try:
         check_task(task)
     except (ValueError, ConfigError) as err:

@@ -2,8 +2,8 @@
 
 For sweeps that outgrow one machine. The GA itself (pymoo, the seed, selection) stays in the tuner's process; each
 generation's gain sets are split into one chunk per worker thread, the chunks are rolled out on the workers by
-the same evaluator the local run uses (`rollout.make_evaluator`: the compiled kernel, or the plant engine for
-dc_motor), and the indices come back in order. Every rollout is independent of the others in its chunk (one lane
+the same evaluator the local run uses (`rollout.make_evaluator`: the compiled kernel, or the plant engine when
+asked for), and the indices come back in order. Every rollout is independent of the others in its chunk (one lane
 each, IEEE arithmetic), so a cluster run gives the local run's costs bit for bit, hence the same gains for the
 same seed (test_tuner.py checks it on a local cluster of 2 worker processes).
 
@@ -18,7 +18,7 @@ import atexit
 
 import numpy as np
 
-from .rollout import FastRollout, Rollouts, StepTask, make_evaluator
+from .rollout import FastRollout, Rollouts, StepTask, choose_engine, make_evaluator
 
 
 class ClusterError(ValueError):
@@ -47,7 +47,7 @@ class ClusterEvaluator:
 
     def __init__(self, task: StepTask, address: str, engine: str = "auto", integrator: str = "verlet"):
         self.task, self.integrator = task, integrator
-        self.engine = ("fast" if task.motor_model == "ideal" else "plant") if engine == "auto" else engine
+        self.engine = choose_engine(engine)
         self._local = None
         self.client = connect(address)
         self.slots = max(1, sum(self.client.nthreads().values()))

@@ -83,7 +83,7 @@ def summary(result, task, indices: dict, scenarios: dict, stability: dict, paper
                   "step_rad": task.step_rad, "goal_rad": [float(v) for v in task.goal],
                   "torque_limit_nm": task.torque_limit_nm, "law": task.law, "motor_model": task.motor_model,
                   "quantize": task.quantize, "payloads_kg": list(s.payloads), "integrator": s.integrator,
-                  "delay_periods": int(task.delay_periods)},
+                  "delay_periods": int(task.delay_periods), "substeps": int(task.substeps)},
         "stability": stability,
         "paper_table3": paper,
         "history": [float(v) for v in result.history],
@@ -111,7 +111,8 @@ def write_gain_yaml(path, record: dict) -> None:
         f"{np.round(plant['goal_rad'], 6).tolist()}"
         f", t_f {plant['duration_s']} s, rate {plant['rate_hz']:g} Hz (ZOH), |u| <= {plant['torque_limit_nm']} N·m, "
         f"law {plant['law']}, motor {plant['motor_model']}, quantize {plant['quantize']}, payload(s) "
-        f"{plant['payloads_kg']} kg, integrator {plant['integrator']}, commands act "
+        f"{plant['payloads_kg']} kg, integrator {plant['integrator']} ({plant.get('substeps', 1)} step(s) a period), "
+        "commands act "
         f"{plant.get('delay_periods', 0)} period(s) after their sample",
     ]
     if len(record["scenarios"]) > 1:

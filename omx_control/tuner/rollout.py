@@ -9,12 +9,14 @@ Two engines, one plant:
        h from ∂B/∂q by `_coriolis_vector`, without forming C);
     2. u_k = sat(law) with `omx_control.laws.set_point_torque_lanes` (the node's law, same arithmetic); the goal
        current u_k / k_t through the servo's clamp (and LSB with quantize), `omx_sim_driver.servo.
-       ideal_joint_torque`; the joint torque τ_k is held over the period (ideal motor, DESIGN §6);
-    3. one step of M θ̈ + C θ̇ + G = τ_k (seed 000 eq. 44) over T (`INTEGRATORS`): k1 = θ̈ at the sample reuses
-       step 1's B, h, G — the law's G(θ_k) is the plant's first stage —, k2 = θ̈ at the predictor; then the
-       joint limits as the plant applies them: a joint resting on a stop and pushed outward at the sample is held
-       over the period (reduced dynamics of the free joints, `_hold_at_stops`), and after the step an inelastic
-       stop (clamp, outward velocity 0).
+       ideal_joint_torque`; the joint torque τ_k is held over the period (ideal motor, DESIGN §6), or with
+       `dc_motor` the servo's electrical step `omx_sim_driver.servo.dc_step` gives the mean torque and its back-EMF
+       slope per integration step, as `ServoBank.motor_torque` does for the Plant;
+    3. one step (or `substeps` steps) of M θ̈ + C θ̇ + G = τ_k (seed 000 eq. 44) over T (`INTEGRATORS`): k1 = θ̈
+       at the sample reuses step 1's B, h, G — the law's G(θ_k) is the plant's first stage —, k2 = θ̈ at the
+       predictor; then the joint limits as the plant applies them: a joint resting on a stop and pushed outward
+       at the start of a step is held over it (reduced dynamics of the free joints, `_hold_at_stops`), and after
+       the step an inelastic stop (clamp, outward velocity 0).
   `verlet` (default) evaluates the model once per period, `heun` twice. Measured on the five Table III sets at
   4 kHz against the RK4 reference below: verlet within 0.15 % (J0; 0.04 % the other indices), heun 0.03 %
   (test_tuner.py allows 0.5 %). Early abort (`_chunk`): an arm whose running criterion passes a threshold
@@ -23,7 +25,7 @@ Two engines, one plant:
   RK4, `substeps` per period, any motor model, hard stops with held joints) with an `omx_sim_driver.servo.
   ServoBank`, and the numpy law + saturation of `omx_control.laws` exactly as `omx_controller` calls them.
   It is the accuracy reference (rate 4 kHz, 5 substeps = RK4 at 20 kHz), the per-individual baseline of
-  bench/bench_tuner.py, and the engine for `dc_motor`.
+  bench/bench_tuner.py, and the cross-check of the fast engine's `dc_motor` (test_tuner.py).
 
 Indices (DESIGN §7, seed 000 Tables II/IV) follow `omx_control.metrics.performance_indices` over the samples
 t_k = k T, k = 0..N (N = duration · rate) with e = θd − θ, ė = −θ̇ (set point) and ë = np.gradient(ė)
@@ -46,7 +48,7 @@ from omx_control import laws, metrics
 from omx_control.kernel_cache import drop_stale_kernel_cache
 from omx_control.model import dynamics as _dyn
 from omx_control.model import load_robot
-from omx_sim_driver.servo import ServoBank, ideal_joint_torque, load_servo_params, quantized_reading
+from omx_sim_driver.servo import ServoBank, dc_step, ideal_joint_torque, load_servo_params, quantized_reading
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
@@ -167,8 +169,15 @@ ABORT_EVERY = 16
 def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, law_code, torque_limit, kt, i_limit,
            lsb, pos_res, vel_res, quantize, lower, upper, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
            mismatch, mass_c, com_c, inertia_c, out, rec_q, rec_dq, rec_u, record, abort_index, abort_above, delay,
-           tau_hold):
+           tau_hold, dc, motor, saturate, nsub):
     """Rollouts of arms lo_arm..hi_arm-1 in one chunk of `width` lanes.
+
+    Motor: τ (the torque k_t I* the clamped goal current I* commands) acts at once and is held over the period
+    (ideal), or with `dc` the servo's electrical state follows `omx_sim_driver.servo.dc_step` (motor = (R_a, L,
+    K_b, β, V_supply) per joint, V used when `saturate`) from the present current of each lane, q̇ held at the
+    sample: the period's torque is k_t × the mean current, less the back-EMF damping k_t |∂I/∂q̇| (q̇ − q̇_k) in
+    the predictor stage, and the present current then follows q̇ along that slope — `ServoBank.motor_torque` /
+    `follow_velocity` as the Plant calls them once per substep.
 
     Command delay: the joint torque of sample k acts over period k + delay (whole periods; `delay` 0 is the
     lockstep loop); before the first one arrives, tau_hold (n,) (the law's holding torque at q0) acts, as the
@@ -201,6 +210,9 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
             for l in range(width):
                 ring[j, i, l] = tau_hold[i]
     acting = tau
+    cur = np.zeros((n, width))                         # dc: present current per lane, A (ServoBank starts at 0)
+    drive, pred = np.empty((n, width)), np.empty((n, width))   # dc: the period's mean torque, the predictor's
+    damp, slope, v0 = np.empty((n, width)), np.empty((n, width)), np.empty((n, width))
     de_prev, de_cur = np.zeros((n, width)), np.zeros((n, width))
     # what the controller sees (and the indices are computed on): the state, or its quantized report
     qr, dqr = (np.empty((n, width)), np.empty((n, width))) if quantize else (q, dq)
@@ -233,7 +245,7 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
                     out[s, 7] = 1.0
                     act -= 1
                     if l != act:
-                        _swap_lanes(l, act, (q, dq, kpl, kdl, de_prev, de_cur, gw),
+                        _swap_lanes(l, act, (q, dq, kpl, kdl, de_prev, de_cur, gw, cur),
                                     (s_iae, s_ise, s_itae, s_itse, s_l, s_lde, bad, arm), db, bw)
                         if delay > 0:
                             for j in range(delay + 1):
@@ -344,43 +356,74 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
                     rec_u[s, k, i] = u[i, l]       # at k = N: the last command, held
         if k == steps:
             break
-        # one step over the period with τ_k held: k1 at the sample (B, h, G from above), k2 after the predictor
-        _accel(lanes, ws, acting, hq, k1)
-        held = _hold_at_stops(lanes, ws, acting, q, dq, hq, k1, lower, upper)
-        if integrator == HEUN:
-            for i in range(n):
-                for l in range(L):
-                    qp[i, l] = q[i, l] + h * dq[i, l]
-                    dqp[i, l] = dq[i, l] + h * k1[i, l]
-        else:           # VERLET: the new position θ_k + h θ̇_k + h²/2 θ̈_k is where k2 is evaluated
-            for i in range(n):
-                for l in range(L):
-                    qn = q[i, l] + h * dq[i, l] + 0.5 * h * h * k1[i, l]
-                    qp[i, l] = min(max(qn, lower[i]), upper[i])
-                    dqp[i, l] = dq[i, l] + h * k1[i, l]
-        _bcg(lanes, ws, qp, dqp, hq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity)
-        _accel(lanes, ws, acting, hq, k2)
-        for i in range(n):
-            for l in range(L):
+        # the period with τ_k held, in nsub steps of hs = h / nsub: k1 at the start of each (at the sample: B, h, G
+        # from above; at a later one a new evaluation (heun) or the last predictor's B, G with C θ̇ redone (verlet)),
+        # k2 after the predictor
+        hs = h / nsub
+        for sub in range(nsub):
+            if sub > 0:
                 if integrator == HEUN:
-                    qn = q[i, l] + 0.5 * h * (dq[i, l] + dqp[i, l])
+                    _bcg(lanes, ws, q, dq, hq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity)
                 else:
-                    qn = q[i, l] + h * dq[i, l] + 0.5 * h * h * k1[i, l]
-                vn = dq[i, l] + 0.5 * h * (k1[i, l] + k2[i, l])
-                if qn < lower[i]:                   # inelastic hard stop, as the plant
-                    qn = lower[i]
-                    if vn < 0.0:
-                        vn = 0.0
-                elif qn > upper[i]:
-                    qn = upper[i]
-                    if vn > 0.0:
-                        vn = 0.0
-                q[i, l] = qn
-                dq[i, l] = vn
-        if held:
+                    _dyn._coriolis_vector(lanes, db, dq, ws[10], hq)
+            torque = acting
+            if dc:
+                r_a, ind, kb, beta, v_sup = motor
+                for i in range(n):
+                    for l in range(L):
+                        i_end, i_mean, di_dv = dc_step(cur[i, l], acting[i, l] / kt[i], dq[i, l], r_a[i], ind[i],
+                                                       kb[i], beta[i], v_sup[i], hs, saturate)
+                        cur[i, l] = i_end
+                        slope[i, l] = di_dv
+                        drive[i, l] = kt[i] * i_mean
+                        damp[i, l] = -kt[i] * di_dv
+                        v0[i, l] = dq[i, l]
+                torque = drive
+            _accel(lanes, ws, torque, hq, k1)
+            held = _hold_at_stops(lanes, ws, torque, q, dq, hq, k1, lower, upper)
+            if integrator == HEUN:
+                for i in range(n):
+                    for l in range(L):
+                        qp[i, l] = q[i, l] + hs * dq[i, l]
+                        dqp[i, l] = dq[i, l] + hs * k1[i, l]
+            else:           # VERLET: the new position θ_k + h θ̇_k + h²/2 θ̈_k is where k2 is evaluated
+                for i in range(n):
+                    for l in range(L):
+                        qn = q[i, l] + hs * dq[i, l] + 0.5 * hs * hs * k1[i, l]
+                        qp[i, l] = min(max(qn, lower[i]), upper[i])
+                        dqp[i, l] = dq[i, l] + hs * k1[i, l]
+            _bcg(lanes, ws, qp, dqp, hq, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity)
+            if dc:          # the predictor stage's torque: the mean less the back-EMF damping of its velocity change
+                for i in range(n):
+                    for l in range(L):
+                        pred[i, l] = drive[i, l] - damp[i, l] * (dqp[i, l] - v0[i, l])
+                torque = pred
+            _accel(lanes, ws, torque, hq, k2)
             for i in range(n):
                 for l in range(L):
-                    fw[i, l] = True
+                    if integrator == HEUN:
+                        qn = q[i, l] + 0.5 * hs * (dq[i, l] + dqp[i, l])
+                    else:
+                        qn = q[i, l] + hs * dq[i, l] + 0.5 * hs * hs * k1[i, l]
+                    vn = dq[i, l] + 0.5 * hs * (k1[i, l] + k2[i, l])
+                    if qn < lower[i]:                   # inelastic hard stop, as the plant
+                        qn = lower[i]
+                        if vn < 0.0:
+                            vn = 0.0
+                    elif qn > upper[i]:
+                        qn = upper[i]
+                        if vn > 0.0:
+                            vn = 0.0
+                    q[i, l] = qn
+                    dq[i, l] = vn
+            if dc:              # ServoBank.follow_velocity: the current follows q̇ along the slope of its equilibrium
+                for i in range(n):
+                    for l in range(L):
+                        cur[i, l] += slope[i, l] * (dq[i, l] - v0[i, l])
+            if held:
+                for i in range(n):
+                    for l in range(L):
+                        fw[i, l] = True
     for l in range(L):
         s = int(arm[l])
         out[s, 0] = h * s_iae[l]
@@ -400,10 +443,10 @@ def rollout_kernel(integrator, kp, kd, q0, qd, g_qd, h, steps, law_code, torque_
                    vel_res, quantize,
                    lower, upper, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, mismatch, mass_c, com_c,
                    inertia_c, chunks, width, out, rec_q, rec_dq, rec_u, record, abort_index, abort_above, delay,
-                   tau_hold):
+                   tau_hold, dc, motor, saturate, nsub):
     """All rollouts of a population (kp, kd (P, n)) split into `chunks` chunks of `width` lanes on numba's
     threads; indices into out (P, 8) (INDEX_NAMES, then the aborted flag), and with `record` θ and u into
-    rec_q, rec_u (P, N+1, n). abort_index/abort_above, delay/tau_hold: see `_chunk`."""
+    rec_q, rec_u (P, N+1, n). abort_index/abort_above, delay/tau_hold, dc/motor/saturate, nsub: see `_chunk`."""
     num = kp.shape[0]
     for c in nb.prange(chunks):
         lo_arm = c * width
@@ -411,12 +454,14 @@ def rollout_kernel(integrator, kp, kd, q0, qd, g_qd, h, steps, law_code, torque_
         _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, law_code, torque_limit, kt,
                i_limit, lsb, pos_res, vel_res, quantize, lower, upper, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
                mismatch, mass_c, com_c, inertia_c, out, rec_q, rec_dq, rec_u, record, abort_index, abort_above,
-               delay, tau_hold)
+               delay, tau_hold, dc, motor, saturate, nsub)
 
 
 # --------------------------------------------------------------------------------------------- the Python face
 MAX_DELAY_PERIODS = 10
 """Largest command delay a task simulates (the controller's fallback gains are verified up to 10 periods)."""
+MAX_SUBSTEPS = 100
+"""Most integration steps per control period a task asks for (`StepTask.substeps`)."""
 
 
 def holding_torque(task, robot) -> np.ndarray:
@@ -438,9 +483,13 @@ class StepTask:
     delay_periods: whole periods between a sample and the period its command acts in (0: the lockstep driver; 1:
     ros2_control's read → update → write cycle, the command of one update written at the next; the law's holding
     torque at q0 acts until the first one does);
-    motor_model: the servo's (`ideal` on the fast engine; `dc_motor` runs the plant engine); quantize: the
-    driver's `quantize` — the controller and the indices see the servo's reports (4096 pulses/rev, 0.229 rpm),
-    goal currents in 2.69 mA LSB."""
+    motor_model: the servo's (`ideal` or `dc_motor`, both engines); quantize: the driver's `quantize` — the
+    controller and the indices see the servo's reports (4096 pulses/rev, 0.229 rpm), goal currents in 2.69 mA LSB;
+    substeps: integration steps per control period (the driver's `substeps`; its auto value is 1 at 4 kHz). The
+    ideal motor needs 1 (within 0.15 % of 20 kHz RK4). dc_motor needs 5 at 4 kHz for L: the back-EMF damping of the
+    voltage-saturated motor, K_t K_b / R_a = 0.80 N·m·s/rad, is stiff on the light wrist joint, and at one step per
+    period joint 4's velocity after the first period is −4.69 rad/s against −2.72 (L 5 % high, the integral indices
+    0.05 %)."""
 
     robot: str = "omx_x"
     rate_hz: float = 4000.0
@@ -454,6 +503,7 @@ class StepTask:
     servo: str = "xm430_w350"
     q0: tuple = field(default=(0.0, 0.0, 0.0, 0.0))
     delay_periods: int = 0
+    substeps: int = 1
 
     @property
     def steps(self) -> int:
@@ -483,6 +533,8 @@ def check_task(task: StepTask) -> None:
         raise ValueError(f"torque limit must be > 0 N·m, got {task.torque_limit_nm}")
     if not (math.isfinite(task.payload_kg) and task.payload_kg >= 0):
         raise ValueError(f"payload must be >= 0 kg, got {task.payload_kg}")
+    if not (isinstance(task.substeps, (int, np.integer)) and 1 <= task.substeps <= MAX_SUBSTEPS):
+        raise ValueError(f"substeps must be a whole number 1..{MAX_SUBSTEPS}, got {task.substeps}")
     if not (isinstance(task.delay_periods, (int, np.integer)) and 0 <= task.delay_periods <= MAX_DELAY_PERIODS):
         raise ValueError(f"delay must be a whole number of periods 0..{MAX_DELAY_PERIODS}, got {task.delay_periods}")
     robot = load_robot(task.robot)
@@ -513,15 +565,14 @@ class FastRollout:
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
         self.integrator = integrator
-        if task.motor_model != "ideal":
-            raise ValueError("the fast engine simulates the ideal motor; use engine='plant' for dc_motor")
         self.task = task
         self.threads = nb.config.NUMBA_NUM_THREADS if threads is None else max(1, min(int(threads),
                                                                                      nb.config.NUMBA_NUM_THREADS))
         nominal = load_robot(task.robot)
         self.nominal = nominal
         self.plant_robot = nominal.with_payload(task.payload_kg) if task.payload_kg else nominal
-        servo = ServoBank(load_servo_params(task.servo), (nominal.n,), quantize=task.quantize)
+        servo = ServoBank(load_servo_params(task.servo), (nominal.n,), motor_model=task.motor_model,
+                          quantize=task.quantize)
         self.kt = np.ascontiguousarray(servo.torque_constant, dtype=float)
         self.i_limit = np.ascontiguousarray(servo.current_limit_a, dtype=float)
         units = servo.units
@@ -539,6 +590,12 @@ class FastRollout:
         self._nominal = (cn.mass, cn.com, cn.inertia)
         self.lower = np.ascontiguousarray(self.plant_robot.lower, dtype=float)
         self.upper = np.ascontiguousarray(self.plant_robot.upper, dtype=float)
+        # the dc_motor's electrical parameters as the ServoBank has them per joint (zeros: ideal motor, unused)
+        self.dc = task.motor_model == "dc_motor"
+        electrical = servo.dc_motor_arrays if self.dc else (np.zeros(n),) * 4 + (None,)
+        self.saturate = electrical[4] is not None
+        self.motor = tuple(np.ascontiguousarray(x if x is not None else np.zeros(n), dtype=float)
+                           for x in electrical)
         hold = holding_torque(task, nominal)              # the goal current's servo path, as in the kernel
         self.tau_hold = np.ascontiguousarray([ideal_joint_torque(hold[i] / self.kt[i], self.kt[i], self.i_limit[i],
                                                                  self.lsb, bool(task.quantize)) for i in range(n)])
@@ -572,7 +629,8 @@ class FastRollout:
                        steps, laws.SET_POINT_LAWS[task.law], self.torque_limit, self.kt, self.i_limit, self.lsb,
                        self.pos_res, self.vel_res, bool(task.quantize), self.lower, self.upper, *self._chain, bool(task.payload_kg),
                        *self._nominal, chunks, width, out, rec_q, rec_dq, rec_u, bool(record), code, above,
-                       int(task.delay_periods), self.tau_hold)
+                       int(task.delay_periods), self.tau_hold, self.dc, self.motor, self.saturate,
+                       int(task.substeps))
         indices = {name: out[:, j].copy() for j, name in enumerate(INDEX_NAMES)}
         indices["aborted"] = out[:, len(INDEX_NAMES)] != 0.0
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -582,11 +640,13 @@ class FastRollout:
         return Rollouts(indices, task.times(), rec_q, rec_u, rec_dq)
 
 
-def plant_rollout(task: StepTask, kp, kd, substeps: int = 1, record: bool = False) -> Rollouts:
+def plant_rollout(task: StepTask, kp, kd, substeps: int | None = None, record: bool = False) -> Rollouts:
     """The driver's and the controller's own code, batched over the population in a Python loop over the
-    samples: Plant (RK4, `substeps` per period) + ServoBank + `laws.control_torque` of the numpy law, ZOH.
+    samples: Plant (RK4, `substeps` per period, default the task's) + ServoBank + `laws.control_torque` of the
+    numpy law, ZOH.
     Indices by `metrics.performance_indices` on the samples (ė = −θ̇ measured, as the Table IV test)."""
     check_task(task)
+    substeps = task.substeps if substeps is None else substeps
     kp = np.atleast_2d(np.asarray(kp, dtype=float))
     kd = np.atleast_2d(np.asarray(kd, dtype=float))
     from omx_sim_driver.plant import Plant
@@ -623,14 +683,18 @@ def plant_rollout(task: StepTask, kp, kd, substeps: int = 1, record: bool = Fals
     return Rollouts(indices, t, np.moveaxis(qs, 0, 1), np.moveaxis(us, 0, 1), np.moveaxis(dqs, 0, 1))
 
 
+def choose_engine(engine: str = "auto") -> str:
+    """The engine `auto` stands for: the fast kernel (every motor model; the plant engine is its cross-check)."""
+    return "fast" if engine == "auto" else engine
+
+
 def make_evaluator(task: StepTask, engine: str = "auto", threads: int | None = None, integrator: str = "verlet"):
-    """A function (kp (P, n), kd (P, n), record=False) -> Rollouts for the task: the fast kernel (ideal motor)
-    or the plant engine (dc_motor, or engine='plant')."""
-    if engine == "auto":
-        engine = "fast" if task.motor_model == "ideal" else "plant"
+    """A function (kp (P, n), kd (P, n), record=False) -> Rollouts for the task: the fast kernel (engine 'fast' or
+    'auto') or the plant engine (engine='plant')."""
+    engine = choose_engine(engine)
     if engine == "fast":
         return FastRollout(task, threads, integrator)
     if engine == "plant":
         check_task(task)
-        return lambda kp, kd, record=False: plant_rollout(task, kp, kd, substeps=1, record=record)
+        return lambda kp, kd, record=False: plant_rollout(task, kp, kd, record=record)
     raise ValueError(f"engine must be fast, plant or auto, got {engine!r}")
