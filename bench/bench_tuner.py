@@ -6,6 +6,8 @@ Prints, for the paper's budget (5 criteria × population 100 × 90 generations o
     (RK4, 1 substep per period) + the controller's numpy law in a Python loop over the samples — the
     "per-individual RK4 loop" of the issue — timed on a few rollouts and extrapolated to the budget;
   * the speed-up, peak memory (ru_maxrss) and the tuned cost vs the Table III gains' cost per criterion;
+  * `--motor-model dc_motor --substeps 5` (converged at 4 kHz): the fast kernel's rollouts/s on one population
+    against the plant engine's time per rollout, measured in the same run;
   * `omx_tuner --all` itself as a user runs it (a process: start-up, the five runs, Table III rows, YAMLs, plots),
     wall time against the issue's 30 s target. This host's speed varies by up to ~1.7x from one minute to the
     next (other tenants): compare the speed-up over the baseline measured in the same run, not wall times across
@@ -62,6 +64,19 @@ def main() -> int:
         fast(pop_kp, pop_kd)
         kernel_rate[threads] = args.population / (time.perf_counter() - start)
 
+    # dc_motor (seed 001's electrical dynamics) at 5 steps a period, the setting converged at 4 kHz: the fast kernel
+    # on the population against the plant engine (Plant RK4 + ServoBank dc_motor + numpy law) one set at a time
+    from dataclasses import replace
+    dc_task = replace(task, motor_model="dc_motor", substeps=5)
+    start = time.perf_counter()
+    plant_rollout(dc_task, kp[None], kd[None])
+    dc_plant = time.perf_counter() - start
+    dc_fast = FastRollout(dc_task, integrator=args.integrator)
+    dc_fast(pop_kp[:2], pop_kd[:2])
+    start = time.perf_counter()
+    dc_fast(pop_kp, pop_kd)
+    dc_rate = args.population / (time.perf_counter() - start)
+
     # the five GA runs (what `omx_tuner --all` does, without the file writing and plots)
     rows, total, aborted = [], 0, 0
     start = time.perf_counter()
@@ -88,6 +103,9 @@ def main() -> int:
         f"{rate:.0f} rollouts/s on {threads} thread(s)" for threads, rate in kernel_rate.items()))
     print(f"per-individual baseline (Plant RK4 + numpy law, Python loop): {per_rollout * 1e3:.1f} ms/rollout "
           f"-> {baseline:.0f} s for the budget; speed-up {baseline / wall:.0f}x")
+    print(f"dc_motor, 5 steps a period: fast kernel {dc_rate:.0f} rollouts/s on the population; plant engine "
+          f"{dc_plant * 1e3:.0f} ms/rollout -> speed-up {dc_rate * dc_plant:.0f}x "
+          f"(ideal motor, 1 step: {kernel_rate[nb.config.NUMBA_NUM_THREADS]:.0f} rollouts/s)")
     print(f"peak memory (max RSS): {peak_mib:.0f} MiB")
     beaten = sum(1 for _, t, p, _ in rows if t <= p)
     print(f"tuned cost <= Table III cost: {beaten}/5")

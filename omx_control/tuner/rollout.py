@@ -175,9 +175,9 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
     Motor: τ (the torque k_t I* the clamped goal current I* commands) acts at once and is held over the period
     (ideal), or with `dc` the servo's electrical state follows `omx_sim_driver.servo.dc_step` (motor = (R_a, L,
     K_b, β, V_supply) per joint, V used when `saturate`) from the present current of each lane, q̇ held at the
-    sample: the period's torque is k_t × the mean current, less the back-EMF damping k_t |∂I/∂q̇| (q̇ − q̇_k) in
-    the predictor stage, and the present current then follows q̇ along that slope — `ServoBank.motor_torque` /
-    `follow_velocity` as the Plant calls them once per substep.
+    start of each of the `nsub` integration steps: the step's torque is k_t × the mean current, less the back-EMF
+    damping k_t |∂I/∂q̇| (q̇ − q̇_start) in the predictor stage, and the present current then follows q̇ along that
+    slope — `ServoBank.motor_torque` / `follow_velocity` as the Plant calls them once per substep.
 
     Command delay: the joint torque of sample k acts over period k + delay (whole periods; `delay` 0 is the
     lockstep loop); before the first one arrives, tau_hold (n,) (the law's holding torque at q0) acts, as the
