@@ -1,6 +1,7 @@
 """The realtime loop under stress, repeated (issue 11): malformed floods and start-ups, idle and busy.
 
     .venv/bin/python bench/bench_loop_stress.py [--trials 5] [--startups 30] [--loads idle busy]
+                                                [--scheduling normal fifo]
 
 The loop as a user starts it (test/helpers/loop_harness.py): `omx_driver --params-file config/driver.yaml`
 (realtime 1 kHz), 0.5 s later `omx_controller --params-file config/controller.yaml`; "busy" = one CPU-bound
@@ -30,6 +31,10 @@ sys.path[:0] = [str(REPO / "test"), str(REPO)]
 import numpy as np  # noqa: E402
 
 from helpers.loop_harness import GOAL, HOLD, RealtimeLoop, cpu_hog  # noqa: E402  (conftest: ROS domain)
+
+
+#: extra node arguments of the loops: none (config/*.yaml: normal scheduling), or the --scheduling fifo priorities
+SCHEDULING: dict = {}
 
 
 def window(loop, flood, target):
@@ -62,7 +67,7 @@ def window(loop, flood, target):
 
 
 def floods(load, trials, workdir):
-    loop = RealtimeLoop(workdir, observe="sampled")
+    loop = RealtimeLoop(workdir, observe="sampled", **SCHEDULING)
     rows = {"baseline": [], "flood": []}
     missed_goals = 0
     try:
@@ -90,7 +95,7 @@ def startups(load, count, workdir):
     warned = 0
     failed = {"first answer > 1 ms": 0, "first answer > 5 ms": 0, "state age p99 > 5 ms": 0, "goal error > 1e-3": 0}
     for k in range(count):
-        loop = RealtimeLoop(Path(workdir) / f"startup{k}")
+        loop = RealtimeLoop(Path(workdir) / f"startup{k}", **SCHEDULING)
         try:
             loop.wait_answering()
             t_ready = loop.now_ns()
@@ -123,10 +128,25 @@ def main():
     parser.add_argument("--trials", type=int, default=5, help="flood windows per load (default 5)")
     parser.add_argument("--startups", type=int, default=30, help="start-ups per load (default 30; 0: none)")
     parser.add_argument("--loads", nargs="+", default=["idle", "busy"], choices=["idle", "busy"])
+    parser.add_argument("--scheduling", nargs="+", default=["normal"], choices=["normal", "fifo"],
+                        help="normal: config/*.yaml as shipped (realtime_priority 0); fifo: SCHED_FIFO, driver "
+                             "realtime_priority 40, controller 30; both: compared in one run (default normal)")
     args = parser.parse_args()
     workdir = Path(tempfile.mkdtemp(prefix="bench_loop_stress_"))
     print(f"bench_loop_stress: realtime driver 1 kHz + controller (config/*.yaml); logs in {workdir}")
     summary = []
+    for scheduling in args.scheduling:
+        fifo = scheduling == "fifo"
+        SCHEDULING.update(driver_args=("-p", "realtime_priority:=40") if fifo else (),
+                          controller_args=("-p", "realtime_priority:=30") if fifo else ())
+        summary.append(f" scheduling {scheduling}:")
+        run_loads(args, workdir / scheduling, summary)
+    print("bench_loop_stress summary (targets: answered >= 99 %, deviation <= 1e-3 rad, goals reached, "
+          "state age p99 <= 5 ms, first answer <= 1 ms, no warnings):")
+    print("\n".join(summary))
+
+
+def run_loads(args, workdir, summary):
     for load in args.loads:
         hog = cpu_hog() if load == "busy" else None
         if hog is not None:
@@ -151,9 +171,6 @@ def main():
         finally:
             if hog is not None:
                 hog.__exit__(None, None, None)
-    print("bench_loop_stress summary (targets: answered >= 99 %, deviation <= 1e-3 rad, goals reached, "
-          "state age p99 <= 5 ms, first answer <= 1 ms, no warnings):")
-    print("\n".join(summary))
 
 
 if __name__ == "__main__":

@@ -27,5 +27,12 @@ pdgc_controller:
     stale_timeout: 0.2            # joint_states older than this stop the commands until fresh ones return
     goal_duration: 0.0            # 0: a goal is a step (the paper); > 0: a 4-5-6-7 move of this many s
     elbow: up                     # IK branch for goal_pose: up | down
+    realtime_priority: 0          # SCHED_FIFO priority of the node's threads once ready (as ros2_control's
+                                  # thread_priority; needs CAP_SYS_NICE, refused: normal scheduling, one warning);
+                                  # 0 = normal. With the driver's realtime_priority above it (e.g. 40 and 30) and one
+                                  # CPU-bound process beside the 1 kHz loop, 99.2-100 % of the samples are answered
+                                  # against 88-91 % at normal scheduling (bench_loop_stress --scheduling normal fifo);
+                                  # not the default: the two nodes then hold ~1.4 of this machine's 2 cores ahead of
+                                  # every other process (an outside subscriber saw states 70-340 ms late)
     fallback_gains: true          # gains unstable at the measured answered rate -> gains stable there
                                   # (omx_control.stability.fallback_gains) until the rate is back; false: warn only

@@ -31,7 +31,6 @@ last command every cycle, only new commands are written, so a stopped controller
 from __future__ import annotations
 
 import gc
-import os
 import sys
 import time
 
@@ -125,7 +124,7 @@ class DriverNode(Node):
             return
         gc.collect()
         gc.freeze()                      # start-up objects out of the collector's way: shorter GIL pauses
-        self.priority_status = _set_priority(self.realtime_priority)
+        self.priority_status = runtime.set_realtime_priority(self.realtime_priority)
         self.core.start_ns = self.get_clock().now().nanoseconds   # sample k at ROS (wall) time start + k T
         self.scheduler = PeriodScheduler(self.core.period_ns, time.monotonic_ns())
         self.publish_state()
@@ -198,7 +197,7 @@ class DriverNode(Node):
         self.diagnostics_rate = declare(self, "diagnostics_rate", 2.0, "diagnostics publication rate, Hz",
                                         float_range=(0.01, 100.0), read_only=True)
         self.realtime_priority = declare(self, "realtime_priority", 0, "realtime mode: SCHED_FIFO priority of "
-                                         "the period thread (1-99, needs CAP_SYS_NICE), 0 = normal scheduling",
+                                         "the driver's threads (1-99, needs CAP_SYS_NICE), 0 = normal scheduling",
                                          int_range=(0, 99), read_only=True)
         self.spin_wait = declare(self, "spin_wait", 0.0002, "realtime: busy-wait this long before each sample "
                                  "time instead of sleeping through it, s (tick lateness ~5 µs instead of ~0.1 ms; "
@@ -374,19 +373,6 @@ class DriverNode(Node):
         bus.values += [KeyValue(key=f"rejected: {reason}", value=str(count)) for reason, count in rejections.items()]
         array.status.append(bus)
         self.diag_pub.publish(array)
-
-
-def _set_priority(priority: int) -> str:
-    """Realtime mode: SCHED_FIFO at `priority` for the driver's thread (what ros2_control's thread_priority does),
-    so the periods keep time on a loaded machine; 0 = normal scheduling. Refused (no CAP_SYS_NICE) -> normal
-    scheduling. Returns the status for diagnostics (warned once there when refused)."""
-    if not priority:
-        return "0 (normal scheduling)"
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
-    except (OSError, AttributeError) as exc:
-        return f"{priority} refused ({exc}): normal scheduling"
-    return f"{priority} (SCHED_FIFO)"
 
 
 def main(args=None) -> None:

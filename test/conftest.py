@@ -118,6 +118,24 @@ _PREEXEC = _parent_death_signal()
 _LIVE: "set[Proc]" = set()
 
 
+def fifo_allowed() -> bool:
+    """Whether a process of this user may take SCHED_FIFO here (CAP_SYS_NICE / RLIMIT_RTPRIO), asked in a child
+    so this pytest process keeps its scheduling (the branch a realtime_priority test must see)."""
+    code = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))"
+    return subprocess.run([sys.executable, "-S", "-c", code], capture_output=True).returncode == 0
+
+
+def thread_policies(pid: int) -> set:
+    """{(policy, priority)} over every thread of process `pid` (from the kernel, /proc/PID/task)."""
+    out = set()
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            out.add((os.sched_getscheduler(int(tid)), os.sched_getparam(int(tid)).sched_priority))
+        except ProcessLookupError:
+            continue
+    return out
+
+
 def _kill_leftovers() -> None:
     """atexit: kill the process group of every Proc still alive (e.g. after a KeyboardInterrupt)."""
     for proc in list(_LIVE):

@@ -6,6 +6,7 @@ is checked sample by sample. The closed-loop behaviours with the simulated drive
 test_controller_driver.py.
 """
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -419,6 +420,31 @@ def test_commands_acting_late_switch_to_fallback_gains(probe, controller):
             break
     assert loop_values(probe, back, timeout=10.0)
     assert probe.set_parameters(fallback_gains=False)[0].successful
+
+
+def test_realtime_priority_is_applied_to_every_thread_once_ready_and_0_is_normal_scheduling(launch):
+    """realtime_priority (runtime.set_realtime_priority): 20 → once ready every thread of the controller (executor
+    and DDS threads) runs SCHED_FIFO at 20 where the machine grants it (asked in a child first) and diagnostics say
+    so; refused, it warns why and runs at normal scheduling. The default (config/controller.yaml) is 0: every
+    thread at normal scheduling."""
+    from conftest import fifo_allowed, thread_policies
+    fifo = launch("omx_controller", "--ros-args", "-r", "__ns:=/fifo", "-p", "realtime_priority:=20")
+    plain = launch("omx_controller", "--ros-args", "-r", "__ns:=/normal")
+    for proc in (fifo, plain):
+        assert wait_for_log(proc, "ready", 30.0), proc.stderr
+    if fifo_allowed():
+        assert thread_policies(fifo.pid) == {(os.SCHED_FIFO, 20)}
+    else:
+        assert "realtime_priority 20 refused (" in fifo.stderr
+        assert thread_policies(fifo.pid) == {(os.SCHED_OTHER, 0)}
+    assert thread_policies(plain.pid) == {(os.SCHED_OTHER, 0)}
+    assert fifo.stop() == 0 and plain.stop() == 0
+
+
+def test_diagnostics_report_the_scheduling_in_force(probe, controller):
+    """The loop status names the realtime_priority outcome (runtime.set_realtime_priority's status): the module's
+    controller runs config/controller.yaml's 0."""
+    assert loop_values(probe, lambda v: "realtime_priority" in v)["realtime_priority"] == "0 (normal scheduling)"
 
 
 def test_sigint_stops_the_controller_with_status_0(launch):

@@ -538,26 +538,18 @@ def test_payload_parameter_loads_the_plant(driver):
     assert sag > 1e-3
 
 
-def _fifo_allowed() -> bool:
-    """Whether a process of this user may take SCHED_FIFO here (CAP_SYS_NICE / RLIMIT_RTPRIO), asked in a child
-    so this pytest process keeps its scheduling."""
-    import subprocess
-    import sys
-    code = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))"
-    return subprocess.run([sys.executable, "-S", "-c", code], capture_output=True).returncode == 0
-
-
 def test_realtime_priority_is_applied_where_the_machine_allows_it_and_reported_refused_elsewhere(driver):
-    """realtime_priority 10: on a machine that grants SCHED_FIFO (asked in a child first) the driver process runs
-    SCHED_FIFO at priority 10 (read back from the kernel) and says so; where it is refused, diagnostics say
-    "refused" with the reason and the driver runs on at normal scheduling. Either way it keeps publishing."""
+    """realtime_priority 10 (runtime.set_realtime_priority): on a machine that grants SCHED_FIFO (asked in a child
+    first) every thread of the driver process runs SCHED_FIFO at priority 10 (read back from the kernel) and the
+    driver says so; where it is refused, diagnostics say "refused" with the reason and the driver runs on at normal
+    scheduling. Either way it keeps publishing."""
     proc, bus = driver(None, mode="realtime", rate=500.0, realtime_priority=10, diagnostics_rate=10.0)
     d = bus.diag(lambda d: "realtime_priority" in d["omx_driver: bus"])
     status = d["omx_driver: bus"]["realtime_priority"]
-    if _fifo_allowed():
+    from conftest import fifo_allowed, thread_policies
+    if fifo_allowed():
         assert status == "10 (SCHED_FIFO)", status
-        assert os.sched_getscheduler(proc.pid) == os.SCHED_FIFO
-        assert os.sched_getparam(proc.pid).sched_priority == 10
+        assert thread_policies(proc.pid) == {(os.SCHED_FIFO, 10)}     # every thread: the executor's and DDS's
     else:
         assert status.startswith("10 refused (") and status.endswith("normal scheduling"), status
         assert os.sched_getscheduler(proc.pid) == os.SCHED_OTHER

@@ -192,6 +192,10 @@ class Controller(Node):
                                       "true: when the gains are unstable at the measured sample rate, switch "
                                       "to gains that are stable there until the rate is back | false: warn only"),
         }
+        self.realtime_priority = declare(self, "realtime_priority", int(defaults.get("realtime_priority", 0)),
+                                         "SCHED_FIFO priority of the controller's threads once it is ready (1-99, "
+                                         "needs CAP_SYS_NICE), 0 = normal scheduling", int_range=(0, 99),
+                                         read_only=True)
         reason = validate(settings, n)
         if reason:
             raise ConfigError(reason)
@@ -261,6 +265,11 @@ class Controller(Node):
         self._timer = self.create_timer(0.1, self.housekeeping, clock=steady)
         self.create_timer(1.0, self.publish_diagnostics, clock=steady)
         self._warm_up()
+        # after the start-up (imports, kernels, warm-up) at normal scheduling: the executor and DDS threads from here,
+        # in force when "ready" is logged
+        self.priority_status = runtime.set_realtime_priority(self.realtime_priority)
+        if "refused" in self.priority_status:
+            self.get_logger().warning(f"realtime_priority {self.priority_status}")
         self.get_logger().info(
             f"ready: law {self.law_name}, robot {self.robot.name}, output {self.interface} on {self.output_topic()}, "
             f"kp {self.kp.tolist()}, kd {self.kd.tolist()}")
@@ -741,7 +750,7 @@ class Controller(Node):
             "gains": "configured" if self._fallback is None else "fallback", "fallback_switches":
             self.fallback_switches, "kp": np.round(self.kp, 6).tolist(), "kd": np.round(self.kd, 6).tolist(),
             "control_law": self.law_name, "command_interface": self.interface,
-            "command_topic": self.output_topic(),
+            "command_topic": self.output_topic(), "realtime_priority": self.priority_status,
         }
         values.update(sorted(self.warnings.totals.items()))      # refusals and bad input, by reason
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
