@@ -509,8 +509,9 @@ def set_realtime_priority(priority: int) -> str:
     threads started later inherit it. What ros2_control's `thread_priority` does for its loop. 0 = normal
     scheduling. Refused (no CAP_SYS_NICE / RLIMIT_RTPRIO) -> the process keeps normal scheduling. Returns the
     status for diagnostics: "P (SCHED_FIFO)", "P refused (reason): normal scheduling" or "0 (normal
-    scheduling)". Measured here (realtime 1 kHz loop, one CPU-bound process beside it): answered 82-98 % of the
-    samples per 1 s window at normal scheduling, 99.5-100 % with the driver and the controller at SCHED_FIFO."""
+    scheduling)". Measured here (realtime 1 kHz loop, one CPU-bound process beside it, bench_loop_stress
+    --scheduling normal fifo): 88-91 % of the samples answered in the worst 1 s window at normal scheduling,
+    99.2-100 % with the driver at 40 and the controller at 30. All threads or none: a refusal undoes the rest."""
     if not priority:
         return "0 (normal scheduling)"
     param = os.sched_param(int(priority))
