@@ -240,12 +240,16 @@ def test_cli_writes_a_params_file_header_and_sidecar(tmp_path, capsys):
     assert "Table III gains" in capsys.readouterr().out
 
 
-def test_cli_dc_motor_with_substeps_runs_the_fast_kernel_and_reports_both(tmp_path):
-    """`--motor-model dc_motor --substeps 5`: the header and the sidecar name the motor and the steps a period, and
-    the reported indices are the fast kernel's for that task (the plant engine's within 1e-4)."""
+def test_cli_dc_motor_with_auto_substeps_runs_the_fast_kernel_and_reports_both(tmp_path):
+    """`--motor-model dc_motor` (`--substeps` auto: steps of <= 50 µs, 5 at 4 kHz; 1 for the ideal motor, 20 for
+    dc_motor at 1 kHz): the header and the sidecar name the motor and the steps a period, and the reported indices
+    are the fast kernel's for that task (the plant engine's within 1e-4)."""
+    from omx_control.tuner.rollout import auto_substeps
+    assert [auto_substeps("ideal", 4000.0), auto_substeps("dc_motor", 4000.0), auto_substeps("dc_motor", 1000.0),
+            auto_substeps("dc_motor", 3000.0), auto_substeps("dc_motor", 100.0)] == [1, 5, 20, 7, 100]
     out = tmp_path / "ise_dc.yaml"
     code = tuner_main(["--criterion", "ise", "--population", "8", "--generations", "2", "--duration", "0.3",
-                       "--motor-model", "dc_motor", "--substeps", "5", "--output", str(out), "--quiet"])
+                       "--motor-model", "dc_motor", "--output", str(out), "--quiet"])
     assert code == 0
     header = [line for line in out.read_text().splitlines() if line.startswith("#")]
     assert any("motor dc_motor" in line and "(5 step(s) a period)" in line for line in header), header
@@ -265,7 +269,7 @@ def test_cli_dc_motor_with_substeps_runs_the_fast_kernel_and_reports_both(tmp_pa
                                   ["--criterion", "ise", "--law", "pid"], ["--criterion", "ise", "--rate", "-4"],
                                   ["--criterion", "ise", "--output", "/proc/no/such/dir/x.yaml"],
                                   ["--criterion", "ise", "--robot", "no_such_robot"],
-                                  ["--criterion", "ise", "--substeps", "0"]])
+                                  ["--criterion", "ise", "--substeps", "-1"]])
 def test_cli_bad_arguments_give_one_stderr_line_and_exit_2(argv):
     """DESIGN §3: bad arguments → one clear line on stderr, exit 2."""
     proc = subprocess.run([str(BIN / "omx_tuner"), *argv], capture_output=True, text=True, timeout=60)

@@ -95,11 +95,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="plant payload(s) in kg at the end effector; several: minimise the worst cost "
                         "(the controller keeps the nominal model; default 0)")
     p.add_argument("--motor-model", choices=("ideal", "dc_motor"), default="ideal",
-                   help="servo motor model (default ideal, seed 000's; dc_motor: seed 001's electrical dynamics, "
-                        "with --substeps 5 at 4 kHz)")
-    p.add_argument("--substeps", type=_count(1), default=1, metavar="N",
-                   help="integration steps per control period (default 1, the driver's at 4 kHz; dc_motor needs 5 "
-                        "at 4 kHz for L within 0.5 %% of a converged rollout)")
+                   help="servo motor model (default ideal, seed 000's; dc_motor: seed 001's electrical dynamics)")
+    p.add_argument("--substeps", type=_count(0), default=0, metavar="N",
+                   help="integration steps per control period (default 0 = auto: 1 for the ideal motor, steps of at "
+                        "most 50 us for dc_motor, 5 at 4 kHz; the driver's auto is 1 at 4 kHz)")
     p.add_argument("--quantize", action="store_true", help="the driver's quantize: reports in 4096 pulses/rev and 0.229 rpm, goal current in 2.69 mA")
     p.add_argument("--integrator", choices=("verlet", "heun"), default="verlet",
                    help="fast engine's integrator, one step per control period (default verlet: one model "
@@ -230,11 +229,12 @@ def _run(args) -> int:
     from omx_control.errors import ConfigError
 
     from . import ga, report
-    from .rollout import StepTask, check_task
+    from .rollout import StepTask, auto_substeps, check_task
 
     task = StepTask(robot=args.robot, rate_hz=args.rate, duration_s=args.duration, step_rad=args.step,
                     torque_limit_nm=args.torque_limit, law=args.law, motor_model=args.motor_model,
-                    quantize=args.quantize, delay_periods=args.delay, substeps=args.substeps)
+                    quantize=args.quantize, delay_periods=args.delay,
+                    substeps=args.substeps or auto_substeps(args.motor_model, args.rate))
     try:
         check_task(task)
     except (ValueError, ConfigError) as err:

@@ -462,6 +462,17 @@ MAX_DELAY_PERIODS = 10
 """Largest command delay a task simulates (the controller's fallback gains are verified up to 10 periods)."""
 MAX_SUBSTEPS = 100
 """Most integration steps per control period a task asks for (`StepTask.substeps`)."""
+DC_MOTOR_STEP_S = 50e-6
+"""Longest integration step of `auto_substeps` for dc_motor: 5 steps a 4 kHz period are converged (L within 2.5e-5
+of 20 steps on the Table III sets), 1 is not (L 5 % high; see StepTask)."""
+
+
+def auto_substeps(motor_model: str, rate_hz: float) -> int:
+    """Integration steps per control period that the motor model needs: 1 for the ideal motor (within 0.15 % of
+    20 kHz RK4 at 4 kHz); dc_motor: steps of at most DC_MOTOR_STEP_S (5 at 4 kHz, 20 at 1 kHz)."""
+    if motor_model != "dc_motor":
+        return 1
+    return min(MAX_SUBSTEPS, max(1, math.ceil(1.0 / (rate_hz * DC_MOTOR_STEP_S) - 1e-9)))
 
 
 def holding_torque(task, robot) -> np.ndarray:
