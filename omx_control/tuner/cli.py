@@ -101,8 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "most 50 us for dc_motor, 5 at 4 kHz; the driver's auto is 1 at 4 kHz)")
     p.add_argument("--quantize", action="store_true", help="the driver's quantize: reports in 4096 pulses/rev and 0.229 rpm, goal current in 2.69 mA")
     p.add_argument("--integrator", choices=("verlet", "heun"), default="verlet",
-                   help="fast engine's integrator, one step per control period (default verlet: one model "
-                        "evaluation per period; heun: two)")
+                   help="fast engine's integrator, --substeps steps per control period (default verlet: one "
+                        "model evaluation per step; heun: two)")
     p.add_argument("--threads", type=_count(1), default=None, help="numba threads (default: all cores)")
     p.add_argument("--cluster", metavar="ADDRESS", default=None,
                    help="roll the population out on a Dask distributed cluster: a scheduler address "
