@@ -33,10 +33,6 @@ import numpy as np  # noqa: E402
 from helpers.loop_harness import GOAL, HOLD, RealtimeLoop, cpu_hog  # noqa: E402  (conftest: ROS domain)
 
 
-#: extra node arguments of the loops: none (config/*.yaml: normal scheduling), or the --scheduling fifo priorities
-SCHEDULING: dict = {}
-
-
 def window(loop, flood, target):
     """One 1 s window (flood or not) while the arm holds `target`: the figures of that window."""
     start = {}
@@ -66,8 +62,15 @@ def window(loop, flood, target):
             "delay": after.get("command_delay_periods", "?"), "gains": after.get("gains", "?")}
 
 
-def floods(load, trials, workdir):
-    loop = RealtimeLoop(workdir, observe="sampled", **SCHEDULING)
+def node_args(scheduling):
+    """RealtimeLoop's extra node arguments: none (config/*.yaml: normal scheduling), or the fifo priorities."""
+    if scheduling == "normal":
+        return {}
+    return {"driver_args": ("-p", "realtime_priority:=40"), "controller_args": ("-p", "realtime_priority:=30")}
+
+
+def floods(load, trials, workdir, scheduling):
+    loop = RealtimeLoop(workdir, observe="sampled", **node_args(scheduling))
     rows = {"baseline": [], "flood": []}
     missed_goals = 0
     try:
@@ -90,12 +93,12 @@ def floods(load, trials, workdir):
     return rows, missed_goals, codes
 
 
-def startups(load, count, workdir):
+def startups(load, count, workdir, scheduling):
     worst = {"first answer ms": 0.0, "state age p99 ms": 0.0, "goal error rad": 0.0}
     warned = 0
     failed = {"first answer > 1 ms": 0, "first answer > 5 ms": 0, "state age p99 > 5 ms": 0, "goal error > 1e-3": 0}
     for k in range(count):
-        loop = RealtimeLoop(Path(workdir) / f"startup{k}", **SCHEDULING)
+        loop = RealtimeLoop(Path(workdir) / f"startup{k}", **node_args(scheduling))
         try:
             loop.wait_answering()
             t_ready = loop.now_ns()
@@ -136,24 +139,21 @@ def main():
     print(f"bench_loop_stress: realtime driver 1 kHz + controller (config/*.yaml); logs in {workdir}")
     summary = []
     for scheduling in args.scheduling:
-        fifo = scheduling == "fifo"
-        SCHEDULING.update(driver_args=("-p", "realtime_priority:=40") if fifo else (),
-                          controller_args=("-p", "realtime_priority:=30") if fifo else ())
         summary.append(f" scheduling {scheduling}:")
-        run_loads(args, workdir / scheduling, summary)
+        run_loads(args, workdir / scheduling, scheduling, summary)
     print("bench_loop_stress summary (targets: answered >= 99 %, deviation <= 1e-3 rad, goals reached, "
           "state age p99 <= 5 ms, first answer <= 1 ms, no warnings):")
     print("\n".join(summary))
 
 
-def run_loads(args, workdir, summary):
+def run_loads(args, workdir, scheduling, summary):
     for load in args.loads:
         hog = cpu_hog() if load == "busy" else None
         if hog is not None:
             hog.__enter__()
         try:
             if args.trials:
-                rows, missed_goals, codes = floods(load, args.trials, workdir / f"flood_{load}")
+                rows, missed_goals, codes = floods(load, args.trials, workdir / f"flood_{load}", scheduling)
                 for kind in ("baseline", "flood"):
                     r = rows[kind]
                     summary.append(f"  {load:4s} {kind:8s} worst of {len(r)}: answered "
@@ -164,7 +164,7 @@ def run_loads(args, workdir, summary):
                                    f"{max(x['latency p99 ms'] for x in r):.2f} ms")
                 summary.append(f"  {load:4s} goals missed after the windows: {missed_goals}; exit codes {codes}")
             if args.startups:
-                worst, warned, failed = startups(load, args.startups, workdir / f"startups_{load}")
+                worst, warned, failed = startups(load, args.startups, workdir / f"startups_{load}", scheduling)
                 summary.append(f"  {load:4s} {args.startups} start-ups, worst: " + ", ".join(
                     f"{k} {v:.3g}" for k, v in worst.items()) + "; start-ups with " + ", ".join(
                     f"{k}: {v}" for k, v in failed.items()) + f"; with a rate / gain warning: {warned}")

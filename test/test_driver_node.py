@@ -552,7 +552,7 @@ def test_realtime_priority_is_applied_where_the_machine_allows_it_and_reported_r
         assert thread_policies(proc.pid) == {(os.SCHED_FIFO, 10)}     # every thread: the executor's and DDS's
     else:
         assert status.startswith("10 refused (") and status.endswith("normal scheduling"), status
-        assert os.sched_getscheduler(proc.pid) == os.SCHED_OTHER
+        assert thread_policies(proc.pid) == {(os.SCHED_OTHER, 0)}
         assert bus.probe.wait_until(lambda: "realtime_priority refused" in proc.stderr, 5.0), proc.stderr
     count = len(bus.unique())
     assert bus.probe.wait_until(lambda: len(bus.unique()) >= count + 100, 10.0)   # and it keeps publishing

@@ -519,20 +519,17 @@ def set_realtime_priority(priority: int) -> str:
         tids = [int(t) for t in os.listdir("/proc/self/task")]
     except OSError:
         tids = [0]
-    applied = 0
-    for tid in tids:
+    for k, tid in enumerate(tids):
         try:
             os.sched_setscheduler(tid, os.SCHED_FIFO, param)
-            applied += 1
         except ProcessLookupError:
             continue                                   # a thread that has just ended
         except (OSError, AttributeError) as exc:
-            if applied:                                # undo: all threads or none
-                for done in tids[:tids.index(tid)]:
-                    try:
-                        os.sched_setscheduler(done, os.SCHED_OTHER, os.sched_param(0))
-                    except OSError:
-                        pass
+            for done in tids[:k]:                      # undo: all threads or none
+                try:
+                    os.sched_setscheduler(done, os.SCHED_OTHER, os.sched_param(0))
+                except OSError:
+                    pass
             return f"{priority} refused ({exc}): normal scheduling"
     return f"{priority} (SCHED_FIFO)"
 

@@ -601,12 +601,12 @@ class FastRollout:
         self._nominal = (cn.mass, cn.com, cn.inertia)
         self.lower = np.ascontiguousarray(self.plant_robot.lower, dtype=float)
         self.upper = np.ascontiguousarray(self.plant_robot.upper, dtype=float)
-        # the dc_motor's electrical parameters as the ServoBank has them per joint (zeros: ideal motor, unused)
+        # the dc_motor's electrical parameters as the ServoBank has them per joint (zeros: ideal motor, unused;
+        # V_supply None: not saturated)
         self.dc = task.motor_model == "dc_motor"
-        electrical = servo.dc_motor_arrays if self.dc else (np.zeros(n),) * 4 + (None,)
+        electrical = servo.dc_motor_arrays if self.dc else (None,) * 5
         self.saturate = electrical[4] is not None
-        self.motor = tuple(np.ascontiguousarray(x if x is not None else np.zeros(n), dtype=float)
-                           for x in electrical)
+        self.motor = tuple(np.zeros(n) if x is None else np.ascontiguousarray(x, dtype=float) for x in electrical)
         hold = holding_torque(task, nominal)              # the goal current's servo path, as in the kernel
         self.tau_hold = np.ascontiguousarray([ideal_joint_torque(hold[i] / self.kt[i], self.kt[i], self.i_limit[i],
                                                                  self.lsb, bool(task.quantize)) for i in range(n)])
