@@ -71,7 +71,8 @@ def assert_reaches(loop, target, within_s=2.0):
 
 
 def answered_window(loop, flood):
-    """One window while the arm holds: 1 s of flood (after the flood process has started and matched) or 1 s
+    """One window while the arm holds: a flood of 100 messages on each of the 6 input topics paced at 100/s (after
+    the flood process has started and matched; ~1 s, longer when a loaded host slows the flood process) or 1 s
     without; (answered fraction of the published samples, answered, published, wall ns of start and end)."""
     start = {}
 
@@ -80,7 +81,8 @@ def answered_window(loop, flood):
         start["t0"] = loop.now_ns()
     if flood:
         summary = loop.flood(duration=1.0, rate=100.0, on_start=begin)
-        assert summary["messages"] >= 500, summary
+        assert summary["messages"] == 600, summary          # the flood's count is fixed, its duration is not
+        print(f"flood of {summary['messages']} messages in {summary['seconds']:.2f} s")
     else:
         begin()
         time.sleep(1.0)
@@ -92,8 +94,8 @@ def answered_window(loop, flood):
 
 
 def test_flood_of_malformed_messages_on_every_input_keeps_the_loop(tmp_path, load):
-    """A flood of malformed messages (test/helpers/flood.py: every kind the issue lists and more, 100/s on each of
-    joint_states, goal_current, goal_effort, goal, goal_pose, trajectory for 1 s) while the arm holds a pose,
+    """A flood of malformed messages (test/helpers/flood.py: every kind the issue lists and more, 100 on each of
+    joint_states, goal_current, goal_effort, goal, goal_pose, trajectory, paced at 100/s) while the arm holds a pose,
     beside a window without flood, twice: both nodes stay alive, the arm stays within 1e-3 rad of its hold,
     the loop answers at least half the samples during the floods (the comparison with windows without flood
     is bench_loop_stress's: the windows scatter by 12 points on a loaded host), every

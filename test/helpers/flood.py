@@ -2,8 +2,10 @@
 
     python test/helpers/flood.py [--rate 100] [--duration 1.0] [--topics joint_states goal_current ...]
 
-Per topic, `--rate` messages/s for `--duration` s, cycling through that topic's malformed kinds (below); the
-messages are serialized once up front and published as bytes, so the flood process itself costs little.
+Per topic, `--rate` × `--duration` messages (a fixed count), paced at `--rate` messages/s and cycling through that
+topic's malformed kinds (below); when the host falls behind, the flood sends the late rounds back to back (a
+harsher flood, never a smaller one) and the summary's "seconds" says how long it took. The messages are
+serialized once up front and published as bytes, so the flood process itself costs little.
 Nothing it sends is a usable message: each kind must be refused by the node that reads it. It waits until
 every topic has a subscriber (with --go-on-stdin it then prints ``flood: ready`` and waits for a line on
 stdin), prints ``flood: start`` and, when done, one JSON line ``flood: {...}`` with the
@@ -149,7 +151,8 @@ def kinds_for(topic):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--rate", type=float, default=100.0, help="messages per second per topic (default 100)")
-    parser.add_argument("--duration", type=float, default=1.0, help="seconds of flood (default 1)")
+    parser.add_argument("--duration", type=float, default=1.0,
+                        help="seconds of flood at --rate (default 1); the count sent is rate x duration per topic")
     parser.add_argument("--topics", nargs="+", default=list(TOPICS), choices=TOPICS)
     parser.add_argument("--wait", type=float, default=30.0, help="s to wait for the subscribers (default 30)")
     parser.add_argument("--go-on-stdin", action="store_true",
@@ -181,15 +184,14 @@ def main(argv=None):
         sys.stdin.readline()
     print("flood: start", flush=True)
     period = 1.0 / args.rate
+    rounds = max(1, round(args.rate * args.duration))
     start = time.monotonic()
-    k = 0
-    while time.monotonic() - start < args.duration:
+    for k in range(rounds):
         for topic in args.topics:
             kind, data = cycles[topic][k % len(cycles[topic])]
             publishers[topic].publish(data)
             sent[f"{topic}: {kind}"] += 1
-        k += 1
-        delay = start + k * period - time.monotonic()
+        delay = start + (k + 1) * period - time.monotonic()
         if delay > 0:
             time.sleep(delay)
     print("flood: " + json.dumps({"messages": sum(sent.values()), "seconds": time.monotonic() - start,
