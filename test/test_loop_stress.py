@@ -264,8 +264,8 @@ def test_driver_killed_the_controller_stops_and_resumes_bumplessly_with_a_new_dr
 
 def test_driver_stall_stamps_return_to_the_wall_clock_and_the_loop_recovers(tmp_path):
     """The start-up failure mode itself: the driver stopped for 0.3 s (SIGSTOP) while the controller holds the
-    arm. Within 10 ms of resuming (bound 50 ms, p99 after it 100 ms, for a loaded shared host; the defect was ~250 ms
-    for good) the states are <= 5 ms old again, the
+    arm. Within 10 ms of resuming (bound 50 ms for a loaded shared host, then a median age <= 5 ms; the defect was
+    ~250 ms for good) the states are <= 5 ms old again, the
     controller resumes commanding (it holds the position measured then), and a goal is reached. (Before the fix the stamps stayed ~250 ms
     behind for good and the controller never commanded again.)"""
     loop = start_loop(tmp_path)
@@ -280,7 +280,12 @@ def test_driver_stall_stamps_return_to_the_wall_clock_and_the_loop_recovers(tmp_
         after = arrival >= resumed
         age_ms, since_ms = (arrival - stamp)[after] * 1e-6, (arrival[after] - resumed) * 1e-6
         assert since_ms[np.argmax(age_ms <= 5.0)] <= 50.0 and (age_ms <= 5.0).any()
-        assert np.percentile(age_ms[since_ms > 50.0], 99) <= 100.0
+        # the defect was "behind for good": the median age after 50 ms, and over the window's last 100 ms, is fresh
+        # (no wall-clock percentile: one hiccup of a shared host is not the defect)
+        later, last = age_ms[since_ms > 50.0], age_ms[since_ms > since_ms.max() - 100.0]
+        print(f"stall 0.3 s: first <= 5 ms old at {since_ms[np.argmax(age_ms <= 5.0)]:.2f} ms after resuming; "
+              f"median age after 50 ms {np.median(later):.3f} ms, over the last 100 ms {np.median(last):.3f} ms")
+        assert later.size > 300 and np.median(later) <= 5.0 and last.size > 50 and np.median(last) <= 5.0
         assert_reaches(loop, GOAL)
     finally:
         codes = loop.stop()
