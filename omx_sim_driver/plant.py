@@ -29,7 +29,8 @@ import numba as nb
 import numpy as np
 
 from omx_control.model.dynamics import forward_dynamics as _model_fd
-from omx_control.model.dynamics import make_workspace as _model_workspace
+from omx_control.model.dynamics import forward_dynamics_mapped as _model_fd_mapped
+from omx_control.model.dynamics import make_mapped_scratch
 
 from .servo import ConfigError, ServoBank
 
@@ -47,76 +48,60 @@ _drop_stale_kernel_cache()
 
 
 @nb.njit(**_JIT)
-def _accel(q, dq, tau, free, mapped, a_map, a_inv, args, scratch, qc, dqc, tauc, ddqc, ddq):
-    """q̈ (robot coordinates) into ddq; robots with a chain_map are mapped to the URDF chain and back."""
-    n = q.shape[0]
-    ws, b, c, g = scratch
-    if not mapped:
+def _accel(q, dq, tau, free, mapped, a_map, a_inv, args, scratch, ddq):
+    """q̈ (robot coordinates) into ddq, joints with free = False held (q̈ = 0); robots with a chain_map through the
+    model's `forward_dynamics_mapped` (the hold in robot coordinates). scratch = make_mapped_scratch(n)."""
+    if mapped:
+        _model_fd_mapped(q, dq, tau, free, a_map, a_inv, *args, ddq, scratch)
+    else:
+        ws, b, c, g = scratch[0], scratch[1], scratch[2], scratch[3]
         _model_fd(q, dq, tau, free, *args, ddq, ws, b, c, g)
-        return
-    for i in range(n):
-        acc_q = 0.0
-        acc_v = 0.0
-        acc_t = 0.0
-        for j in range(n):
-            acc_q += a_map[i, j] * q[j]
-            acc_v += a_map[i, j] * dq[j]
-            acc_t += a_inv[j, i] * tau[j]
-        qc[i], dqc[i], tauc[i] = acc_q, acc_v, acc_t
-    _model_fd(qc, dqc, tauc, free, *args, ddqc, ws, b, c, g)
-    for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += a_inv[i, j] * ddqc[j]
-        ddq[i] = acc
 
 
 @nb.njit(**_JIT)
-def _stage(q, dq, tau, viscous, damp, v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc,
-           ddqc, ddq):
+def _stage(q, dq, tau, viscous, damp, v0, free, mapped, a_map, a_inv, args, scratch, tmp, ddq):
     """q̈ for one RK4 stage: held motor torque (and held Coulomb term) minus viscous friction b q̇ minus the
     motor's back-EMF damping d (q̇ − q̇_held)."""
     for i in range(q.shape[0]):
         tmp[i] = tau[i] - viscous[i] * dq[i] - damp[i] * (dq[i] - v0[i])
-    _accel(q, dq, tmp, free, mapped, a_map, a_inv, args, scratch, qc, dqc, tauc, ddqc, ddq)
+    _accel(q, dq, tmp, free, mapped, a_map, a_inv, args, scratch, ddq)
 
 
 @nb.njit(**_JIT)
 def integrate_period(args, scratch, q, dq, tau, damp, h, nsub, lower, upper, viscous, coulomb, mapped, a_map,
-                     a_inv, hold_at_stops):
+                     a_inv):
     """Advance every arm of the batch by nsub RK4 substeps of h seconds with τ (B, n) held; in place.
     damp (B, n) N·m·s/rad: the motor torque's slope against q̇ within a substep (dc_motor back-EMF; 0 = ideal).
 
     args: the model arrays of RobotModel.forward_dynamics_kernel (its kernel, omx_control.model.dynamics.
     forward_dynamics, is called as a module global so that numba caches this function across processes),
-    scratch = (workspace, b, c, g) its scratch arrays.
+    scratch = make_mapped_scratch(n) (per thread).
     q, dq (B, n) rad, rad/s; lower/upper (n,) rad; viscous (n,) N·m·s/rad, coulomb (n,) N·m (zeros = off).
     """
     _integrate_arms(0, q.shape[0], args, scratch, q, dq, tau, damp, h, nsub, lower, upper, viscous, coulomb, mapped,
-                    a_map, a_inv, hold_at_stops)
+                    a_map, a_inv)
 
 
 @nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", parallel=True)
 def integrate_period_parallel(args, q, dq, tau, damp, h, nsub, lower, upper, viscous, coulomb, mapped, a_map,
-                              a_inv, hold_at_stops, chunks):
+                              a_inv, chunks):
     """`integrate_period` with the batch split into `chunks` slices run on numba's threads (own scratch each)."""
     nb_arms, n = q.shape
     for t in nb.prange(chunks):
-        scratch = (_model_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty(n))
+        scratch = make_mapped_scratch(n)
         _integrate_arms(t * nb_arms // chunks, (t + 1) * nb_arms // chunks, args, scratch, q, dq, tau, damp, h,
-                        nsub, lower, upper, viscous, coulomb, mapped, a_map, a_inv, hold_at_stops)
+                        nsub, lower, upper, viscous, coulomb, mapped, a_map, a_inv)
 
 
 @nb.njit(**_JIT)
 def _integrate_arms(lo, hi, args, scratch, q, dq, tau, damp, h, nsub, lower, upper, viscous, coulomb, mapped, a_map,
-                    a_inv, hold_at_stops):
+                    a_inv):
     """The substep loop of `integrate_period` for arms lo..hi-1."""
     n = q.shape[1]
     free = np.ones(n, dtype=np.bool_)
     tq = np.empty(n)
     k1v, k2v, k3v, k4v = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     qs, vs, tmp = np.empty(n), np.empty(n), np.empty(n)
-    qc, dqc, tauc, ddqc = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     v0 = np.empty(n)
     stick = np.zeros(n)
     for s in range(lo, hi):
@@ -131,52 +116,44 @@ def _integrate_arms(lo, hi, args, scratch, q, dq, tau, damp, h, nsub, lower, upp
             # Joints resting on a stop and pushed outward are held (reduced dynamics of the free ones). A joint
             # at rest with Coulomb friction: friction opposes the acceleration it would have; if that reverses
             # the acceleration, static friction holds it (stiction) instead of letting it creep.
-            if hold_at_stops:
-                for _it in range(2 * n + 1):    # each joint changes state at most twice
-                    _stage(qa, va, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp,
-                           qc, dqc, tauc, ddqc, k1v)
-                    changed = False
-                    for i in range(n):
-                        if not free[i]:
-                            continue
-                        if ((qa[i] <= lower[i] and va[i] <= 0.0 and k1v[i] < 0.0)
-                                or (qa[i] >= upper[i] and va[i] >= 0.0 and k1v[i] > 0.0)):
+            for _it in range(2 * n + 1):    # each joint changes state at most twice
+                _stage(qa, va, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, k1v)
+                changed = False
+                for i in range(n):
+                    if not free[i]:
+                        continue
+                    if ((qa[i] <= lower[i] and va[i] <= 0.0 and k1v[i] < 0.0)
+                            or (qa[i] >= upper[i] and va[i] >= 0.0 and k1v[i] > 0.0)):
+                        free[i] = False
+                        va[i] = 0.0
+                        tq[i] = tau[s, i]
+                        changed = True
+                    elif coulomb[i] > 0.0 and va[i] == 0.0:
+                        if stick[i] == 0.0 and k1v[i] != 0.0:      # friction against the tendency
+                            stick[i] = 1.0 if k1v[i] > 0.0 else -1.0
+                            tq[i] = tau[s, i] - coulomb[i] * stick[i]
+                            changed = True
+                        elif stick[i] != 0.0 and k1v[i] * stick[i] <= 0.0:   # cannot break away
                             free[i] = False
-                            va[i] = 0.0
                             tq[i] = tau[s, i]
                             changed = True
-                        elif coulomb[i] > 0.0 and va[i] == 0.0:
-                            if stick[i] == 0.0 and k1v[i] != 0.0:      # friction against the tendency
-                                stick[i] = 1.0 if k1v[i] > 0.0 else -1.0
-                                tq[i] = tau[s, i] - coulomb[i] * stick[i]
-                                changed = True
-                            elif stick[i] != 0.0 and k1v[i] * stick[i] <= 0.0:   # cannot break away
-                                free[i] = False
-                                tq[i] = tau[s, i]
-                                changed = True
-                    if not changed:
-                        break
-            else:
-                _stage(qa, va, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc,
-                       tauc, ddqc, k1v)
+                if not changed:
+                    break
             # classical RK4 on (q, q̇); k1 computed above with the final hold set
             for i in range(n):
                 qs[i] = qa[i] + 0.5 * h * va[i]
                 vs[i] = va[i] + 0.5 * h * k1v[i]
-            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc,
-                   ddqc, k2v)
+            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, k2v)
             for i in range(n):
                 k2q = va[i] + 0.5 * h * k1v[i]
                 qs[i] = qa[i] + 0.5 * h * k2q
                 vs[i] = va[i] + 0.5 * h * k2v[i]
-            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc,
-                   ddqc, k3v)
+            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, k3v)
             for i in range(n):
                 k3q = va[i] + 0.5 * h * k2v[i]
                 qs[i] = qa[i] + h * k3q
                 vs[i] = va[i] + h * k3v[i]
-            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, qc, dqc, tauc,
-                   ddqc, k4v)
+            _stage(qs, vs, tq, viscous, damp[s], v0, free, mapped, a_map, a_inv, args, scratch, tmp, k4v)
             for i in range(n):
                 k2q = va[i] + 0.5 * h * k1v[i]
                 k3q = va[i] + 0.5 * h * k2v[i]
@@ -246,8 +223,8 @@ class Plant:
         zeros = np.zeros(n)
         self._viscous = servos.viscous_nm_s_per_rad.copy() if self.friction else zeros
         self._coulomb = servos.coulomb_nm.copy() if self.friction else zeros.copy()
-        self._fd, self._args, make_workspace = self.robot.forward_dynamics_kernel()
-        self._scratch = (make_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty(n))
+        self._fd, self._args, _ = self.robot.forward_dynamics_kernel()
+        self._scratch = make_mapped_scratch(n)
         if self._fd is not _model_fd:
             raise ConfigError(f"robot {self.robot.name!r}: the plant integrates omx_control.model.dynamics "
                               f"kernels only, got {self._fd!r}")
@@ -255,8 +232,6 @@ class Plant:
         self._mapped = cmap is not None
         self._a_map = np.eye(n) if cmap is None else np.ascontiguousarray(cmap, dtype=float)
         self._a_inv = np.eye(n) if cmap is None else np.ascontiguousarray(np.linalg.inv(cmap))
-        # the model kernel holds joints in chain coordinates: with a chain_map, stops only clamp
-        self._hold = not self._mapped
         self._no_damping = np.zeros_like(self._q)
         self.threads = min(int(threads), len(self._q))
         self.time_s = 0.0
@@ -290,7 +265,7 @@ class Plant:
         q, dq = self._q[:1].copy(), self._dq[:1].copy()
         zeros = np.zeros_like(q)
         integrate_period(self._args, self._scratch, q, dq, zeros, zeros, 1e-6, 1, self._lower, self._upper,
-                         self._viscous, self._coulomb, self._mapped, self._a_map, self._a_inv, self._hold)
+                         self._viscous, self._coulomb, self._mapped, self._a_map, self._a_inv)
         if self.servos.motor_model == "dc_motor":
             from .servo import dc_current_step
             dc_current_step(np.zeros(2), 0.1, 0.0, 1e-3, 1.0, 1e-3, 1.0, 10.0, 12.0)
@@ -301,12 +276,10 @@ class Plant:
         if self.threads > 1:
             nb.set_num_threads(self.threads)
             integrate_period_parallel(self._args, self._q, self._dq, tau, damp, h, nsub, self._lower, self._upper,
-                                      self._viscous, self._coulomb, self._mapped, self._a_map, self._a_inv,
-                                      self._hold, self.threads)
+                                      self._viscous, self._coulomb, self._mapped, self._a_map, self._a_inv, self.threads)
         else:
             integrate_period(self._args, self._scratch, self._q, self._dq, tau, damp, h, nsub, self._lower,
-                             self._upper, self._viscous, self._coulomb, self._mapped, self._a_map, self._a_inv,
-                             self._hold)
+                             self._upper, self._viscous, self._coulomb, self._mapped, self._a_map, self._a_inv)
 
     def write_goal_current(self, goal_current_a) -> np.ndarray:
         """Goal Current bus write (A, shape of the servos); returns the accepted mask (see ServoBank)."""

@@ -381,6 +381,36 @@ def test_chain_map_dynamics_match_aba_and_rnea_of_the_mapped_chain(name):
     assert np.abs(robot.inverse_dynamics(q, dq, ddq) - tau_ref).max() <= TOL
 
 
+@pytest.mark.parametrize("name", sorted(CHAIN_MAP_ROBOTS))
+@pytest.mark.parametrize("held", [0, 1])
+def test_chain_map_held_joint_follows_the_reduced_dynamics_of_pinocchio_terms(name, held):
+    """A joint held (free = False: θ̈_i = 0, a joint resting on a stop) is a constraint in robot coordinates: the
+    free joint follows (B_θ)_ff θ̈_f = (τ − C_θ θ̇ − G_θ)_f with B_θ = Aᵀ crba(A θ) A and C_θ θ̇ + G_θ =
+    Aᵀ rnea(A θ, A θ̇, 0) from Pinocchio (`dynamics.forward_dynamics_mapped`, which the plant integrates): ≤ 1e-9
+    relative to max(1, |θ̈|) on 1000 states (measured 3e-15 to 1.2e-14), held joint exactly 0. Holding joint 2 in
+    chain coordinates instead (θ̈_c,2 = θ̈2 − θ̈1 = 0) would move it, by up to 15.7 rad/s² here (measured; for
+    joint 1 both holds coincide: its chain angle is θ1)."""
+    path = CHAIN_MAP_ROBOTS[name]
+    robot = load_robot(path)
+    model, data = pinocchio_from_yaml(path)[:2]
+    a = chain_map_from_yaml(path)
+    q, dq, tau = chain_map_states(robot, 1000, 10)
+    free = np.ones_like(q, dtype=bool)
+    free[:, held] = False
+    acc = robot.forward_dynamics(q, dq, tau, free)
+    assert np.all(acc[:, held] == 0.0)
+    f = 1 - held
+    worst = 0.0
+    for qi, vi, ti, ai in zip(q, dq, tau, acc):
+        b = a.T @ pin.crba(model, data, a @ qi) @ a
+        bias = a.T @ pin.rnea(model, data, a @ qi, a @ vi, np.zeros(2))
+        worst = max(worst, abs(ai[f] - (ti[f] - bias[f]) / b[f, f]) / max(1.0, abs(ai[f])))
+    assert worst <= TOL
+    assert np.abs(acc[:, f]).max() > 1.0
+    single = robot.forward_dynamics(q[0], dq[0], tau[0], free[0])
+    assert np.array_equal(single, acc[0])
+
+
 def chain_map_aba_error(robot, ref, a, q, dq, tau):
     """Worst |θ̈ − A⁻¹ aba(A θ, A θ̇, A⁻ᵀ τ)| / max(1, |θ̈|) of the robot's forward dynamics."""
     model, data = ref

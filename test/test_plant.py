@@ -271,7 +271,7 @@ def chen_into_the_joint1_stop(periods=1000, push=2.0):
 
 
 def test_chain_map_robot_stops_at_its_joint_limit_with_the_outward_velocity_zeroed():
-    """Plant stop model for a chain_map robot (plant.py: "with a chain_map, stops only clamp"): after every
+    """Plant stop model for a chain_map robot (the same as the OM-X's, held in robot coordinates): after every
     substep θ is clamped into [lower, upper] (chen2003.yaml: θ1 in [−π, π]) and the outward velocity zeroed.
     Pushed outward, joint 1 reaches π (after 0.44 s here), never passes it, and then reads θ1 = π, θ̇1 = 0
     exactly at every period; pushed back inward it leaves the stop."""
@@ -289,13 +289,12 @@ def test_chain_map_robot_stops_at_its_joint_limit_with_the_outward_velocity_zero
     assert plant.q[0] < upper - 0.03 and plant.dq[0] < 0.0
 
 
-@pytest.mark.xfail(strict=True, reason="plant.py holds no joint at a stop for chain_map robots (self._hold = "
-                   "not self._mapped): the free joint keeps the unconstrained acceleration; reported in issue 12")
 def test_chain_map_robot_free_joint_follows_the_reduced_dynamics_at_a_stop():
     """Plant module doc: a joint resting on a stop is held and the free joints follow
     M_ff q̈_f = (τ − C q̇ − G)_f. For chen2003 with θ1 held (θ̇1 = θ̈1 = 0) and τ2 = 0, seed 002's model gives
-    D22 θ̈2 = D12 θ̇1² sin(θ1 − θ2) = 0: joint 2 coasts at the speed it had at contact.
-    Measured: it keeps accelerating at −0.57 rad/s² (the unconstrained θ̈2)."""
+    D22 θ̈2 = D12 θ̇1² sin(θ1 − θ2) = 0: joint 2 coasts at the speed it had at contact. (Before the hold was solved
+    in robot coordinates, `dynamics.forward_dynamics_mapped`, it kept accelerating at −0.57 rad/s², the
+    unconstrained θ̈2.)"""
     _, q, dq = chen_into_the_joint1_stop()
     contact = int(np.argmax(q[:, 0] >= CHEN.upper[0]))
     assert dq[-1, 1] == pytest.approx(dq[contact + 1, 1], abs=1e-6)

@@ -620,6 +620,81 @@ def forward_dynamics(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mass, c
 
 
 @nb.njit(**_JIT)
+def make_mapped_scratch(n):
+    """Scratch of `forward_dynamics_mapped` (and of `forward_dynamics`: its first four entries ws, b, c, g) for an
+    n-joint chain: the workspace, the chain's B, C, G, an all-free mask, the chain-coordinate q, q̇, τ, q̈ and the
+    robot-coordinate system of a held joint."""
+    return (make_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty(n), np.ones(n, dtype=np.bool_),
+            np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((n, n)), np.empty(n))
+
+
+@nb.njit(**_JIT)
+def forward_dynamics_mapped(q, dq, tau, free, a_map, a_inv, kind, joint_xyz, joint_rot, axis, mass, com, inertia,
+                            gravity, ddq, scratch):
+    """`forward_dynamics` of a robot whose angles θ map to the URDF chain's by q_c = A θ (a `chain_map`: seed 002's
+    absolute link angles), at one configuration, in robot coordinates: q, dq, tau (θ, θ̇, τ_θ), free, ddq (n,);
+    a_map = A, a_inv = A⁻¹ (n, n); scratch = make_mapped_scratch(n).
+
+    The chain's dynamics B_c q̈_c + C_c q̇_c + G_c = τ_c with τ_c = A⁻ᵀ τ_θ give, all joints free, θ̈ = A⁻¹ q̈_c. A
+    joint held (free = False: θ̈_i = 0, a joint resting on a hard stop) is a constraint in robot coordinates, not in
+    the chain's, so the reduced system is solved there, on the congruent terms B_θ = Aᵀ B_c A and
+    Aᵀ (C_c q̇_c + G_c) = C_θ θ̇ + G_θ:  (B_θ)_ff θ̈_f = (τ_θ − C_θ θ̇ − G_θ)_f."""
+    n = q.shape[0]
+    ws, b, c, g, all_free, qc, dqc, tauc, ddqc, m_r, rhs_r = scratch
+    held = False
+    for i in range(n):
+        acc_q = 0.0
+        acc_v = 0.0
+        acc_t = 0.0
+        for j in range(n):
+            acc_q += a_map[i, j] * q[j]
+            acc_v += a_map[i, j] * dq[j]
+            acc_t += a_inv[j, i] * tau[j]
+        qc[i], dqc[i], tauc[i] = acc_q, acc_v, acc_t
+        held = held or not free[i]
+    forward_dynamics(qc, dqc, tauc, all_free, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, ddqc,
+                     ws, b, c, g)
+    if not held:
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += a_inv[i, j] * ddqc[j]
+            ddq[i] = acc
+        return
+    for k in range(n):                          # the chain's C_c q̇_c + G_c, into tauc
+        acc = g[k]
+        for m in range(n):
+            acc += c[k, m] * dqc[m]
+        tauc[k] = acc
+    lanes, lo, rw, y, fw, aw, xw = ws[0], ws[10], ws[11], ws[12], ws[19], ws[20], ws[24]
+    for i in range(n):
+        acc = tau[i]
+        for k in range(n):
+            acc -= a_map[k, i] * tauc[k]
+        rw[i, 0] = acc
+        fw[i, 0] = free[i]
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                for m in range(n):
+                    acc += a_map[k, i] * b[k, m] * a_map[m, j]
+            aw[i, j, 0] = acc
+    _solve_spd(lanes, aw, rw, fw, xw, lo, y)
+    for i in range(n):
+        ddq[i] = xw[i, 0]
+
+
+@nb.njit(**_JIT)
+def forward_dynamics_mapped_many(q, dq, tau, free, a_map, a_inv, kind, joint_xyz, joint_rot, axis, mass, com,
+                                 inertia, gravity, ddq):
+    """`forward_dynamics_mapped` over a leading batch axis: q, dq, tau, free, ddq (N, n)."""
+    scratch = make_mapped_scratch(q.shape[1])
+    for s in range(q.shape[0]):
+        forward_dynamics_mapped(q[s], dq[s], tau[s], free[s], a_map, a_inv, kind, joint_xyz, joint_rot, axis, mass,
+                                com, inertia, gravity, ddq[s], scratch)
+
+
+@nb.njit(**_JIT)
 def end_effector_batch(q, kind, joint_xyz, joint_rot, axis, com, inertia, ee_xyz, ee_rot, pos, rot_out):
     """End-effector position (N,3) and orientation (N,3,3) in the world frame, by the chain."""
     num, n = q.shape

@@ -175,13 +175,16 @@ class RobotModel:
         if free is None:
             freeb = np.ones(qb.shape, dtype=np.bool_)
         else:
-            if self.chain_map is not None:
-                raise ValueError(f"{self.name}: held joints are not supported with a chain_map")
             freeb = np.ascontiguousarray(np.broadcast_to(np.asarray(free, dtype=np.bool_), qb.shape))
         ddq = np.empty_like(qb)
         n = self.n
         none3, none2 = _NO_MATRIX[n], _NO_TAU[n]
-        if self.chain_map is None:
+        if self.chain_map is not None and not freeb.all():
+            # a held joint is a constraint in robot coordinates: the model's mapped kernel (the plant's too)
+            _dyn.forward_dynamics_mapped_many(qb, dqb, taub, freeb, np.ascontiguousarray(self.chain_map, dtype=float),
+                                              np.ascontiguousarray(self._inv_map), *self._args(),
+                                              self.gravity_vector, ddq)
+        elif self.chain_map is None:
             _dyn.evaluate_batch(_dyn.WANT_FD, qb, dqb, taub, freeb, *self._args(), self.gravity_vector,
                                 none3, none3, none2, none3, ddq, _lanes(len(qb)))
         else:
