@@ -50,6 +50,10 @@ def start_loop(tmp_path, **kw):
     return loop
 
 
+# the controller's resume after a stale stop longer than stale_timeout (controller._resume): the goal is dropped
+DROPPED_GOAL = "holding the measured position until a new goal"
+
+
 def on_fallback(loop):
     """Whether the controller's gains are its fallback set now (by its log: switched more often than back)."""
     log = loop.controller.stderr
@@ -60,10 +64,19 @@ def assert_reaches(loop, target, within_s=2.0):
     """A goal sent now is reached (every joint within 1e-3 rad, held 0.2 s) within `within_s` s at the loop's full
     timing (the π/4-class moves here take 0.5-0.7 s); when the controller measured a slowed loop and runs its
     fallback gains (lower bandwidth, stable at that timing: a loaded shared host) within 40 s: the arm is
-    controlled, only slower. Prints the settling time."""
+    controlled, only slower. When a host stall longer than stale_timeout stopped the controller during the move
+    and it resumed holding the measured position (it drops the goal then, by design), the goal is sent once
+    more. Prints the settling time."""
     slowed = on_fallback(loop)
     switches = loop.controller.stderr.count("switched to fallback gains")
+    dropped = loop.controller.stderr.count(DROPPED_GOAL)
     settled = loop.settling_time(target)
+    again = loop.controller.stderr.count(DROPPED_GOAL) > dropped
+    if again:
+        # a stall of the host longer than stale_timeout during the move: the controller stopped commanding, then
+        # held where the arm was (its documented resume); a user sends the goal again, and so does this test
+        print("a stale stop during the move: the controller held the measured position; goal sent again")
+        settled = loop.settling_time(target)
     slowed = slowed or loop.controller.stderr.count("switched to fallback gains") > switches
     print(f"goal within 1e-3 rad after {settled} s" + (" (fallback gains: the loop's timing slowed)" if slowed
                                                         else ""))
