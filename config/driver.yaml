@@ -9,7 +9,8 @@ omx_driver:
     rate: 1000.0                      # Hz, control / joint_states rate (seed 000 runs: 4000 in lockstep)
     mode: realtime                    # realtime (wall-clock timer) | lockstep (one period per answered state)
     command_timeout: 0.5              # s, lockstep: wait this long for the answering command
-    substeps: 0                       # RK4 steps per control period, 0 = auto (step <= 0.5 ms: 2 at 1 kHz)
+    substeps: 0                       # RK4 steps per control period, 0 = auto (step <= 0.5 ms: 2 at 1 kHz;
+                                      # dc_motor in lockstep <= 50 us: 5 at 4 kHz)
     initial_positions: [0.0, 0.0, 0.0, 0.0]   # rad, seed 000's initial configuration
     payload: 0.0                      # kg point mass at the end effector (model mismatch)
     motor_model: ideal                # ideal (seed 000) | dc_motor (seed 001 eqs. (1)-(2), (33))

@@ -24,6 +24,7 @@ Times are int nanoseconds (ROS stamps), SI units everywhere else.
 """
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass
 
@@ -33,7 +34,7 @@ from omx_control.joint_io import JointInputError, JointOrder
 from omx_control.timing import DelayHistogram
 
 from .plant import Plant
-from .servo import HARDWARE_ERROR_BITS, MOTOR_MODELS, ConfigError, ServoBank, load_servo_params
+from .servo import DC_MOTOR_STEP_S, HARDWARE_ERROR_BITS, MOTOR_MODELS, ConfigError, ServoBank, load_servo_params
 
 MODES = ("realtime", "lockstep")
 #: A command beyond this many times the Current Limit (A, or its torque in N·m) is not a saturating
@@ -53,7 +54,8 @@ class DriverConfig:
     rate_hz: float = 1000.0
     mode: str = "realtime"
     command_timeout_s: float = 0.5          # s; long enough that a loaded machine does not break determinism
-    substeps: int = 0                      # RK4 steps per period; 0 = auto, internal step <= 0.5 ms
+    substeps: int = 0                      # RK4 steps per period; 0 = auto (auto_substeps: step <= 0.5 ms; dc_motor
+                                           # in lockstep <= 50 µs)
     initial_positions: tuple = ()          # rad; () = zeros (seed 000's initial configuration)
     robot: str = "omx_x"
     payload_kg: float = 0.0
@@ -78,12 +80,17 @@ MAX_CATCH_UP_S = 0.02
 CATCH_UP_BUDGET_S = 1e-3
 
 
-def auto_substeps(rate_hz: float) -> int:
+def auto_substeps(rate_hz: float, motor_model: str = "ideal", lockstep: bool = False) -> int:
     """Substeps for an internal RK4 step of at most 0.5 ms (2 at 1 kHz, 1 at 4 kHz): free fall from the issue
     pose matches a 0.1 ms reference to 1.3e-11 rad over 0.3 s (4 substeps: 8e-13; the torque is held over the
     period, so the step only has to resolve the arm's own, slow dynamics), at half the cost of 0.25 ms steps
-    (the realtime driver's largest cost per period)."""
-    return max(1, int(np.ceil(1.0 / (rate_hz * AUTO_STEP_S) - 1e-9)))
+    (the realtime driver's largest cost per period). dc_motor in lockstep: steps of at most
+    servo.DC_MOTOR_STEP_S (50 µs: 5 at 4 kHz, 20 at 1 kHz), which its stiff back-EMF damping needs. In realtime
+    dc_motor keeps the 0.5 ms rule: 20 dc steps cost ~1.3 ms here, more than a 1 kHz period (its accelerations,
+    and the phase-trajectory length L, are then coarser: run lockstep to measure them)."""
+    if motor_model == "dc_motor" and lockstep:
+        return max(1, math.ceil(1.0 / (rate_hz * DC_MOTOR_STEP_S) - 1e-9))
+    return max(1, math.ceil(1.0 / (rate_hz * AUTO_STEP_S) - 1e-9))
 
 
 class PeriodScheduler:
@@ -234,7 +241,7 @@ class DriverCore:
             overload_time_s=cfg.overload_time_s)
         servos = ServoBank(params, (n,), motor_model=cfg.motor_model, quantize=cfg.quantize,
                            bus_watchdog=cfg.bus_watchdog)
-        substeps = cfg.substeps if cfg.substeps else auto_substeps(cfg.rate_hz)
+        substeps = cfg.substeps or auto_substeps(cfg.rate_hz, cfg.motor_model, cfg.mode == "lockstep")
         self.plant = Plant(robot, servos, rate_hz=cfg.rate_hz, substeps=substeps, q0=q0,
                            payload_kg=cfg.payload_kg, friction=cfg.friction)
         self.plant.warm_up()

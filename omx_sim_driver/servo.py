@@ -32,6 +32,11 @@ import yaml
 from omx_control.errors import ConfigError
 
 MOTOR_MODELS = ("ideal", "dc_motor")
+#: Longest integration step (s) dc_motor wants: the back-EMF damping of the voltage-saturated motor (K_t K_b / R_a
+#: = 0.80 N·m·s/rad) is stiff on the OM-X's wrist joint; 5 steps a 4 kHz period are converged (the tuner's L within
+#: 2.5e-5 of 20 steps on the Table III sets), 1 is not (L 5 % high). Used by the driver's (lockstep) and the
+#: tuner's automatic substeps.
+DC_MOTOR_STEP_S = 50e-6
 OVERLOAD_BIT = 5
 HARDWARE_ERROR_BITS = {0: "input voltage", 2: "overheating", 3: "motor encoder",
                        4: "electrical shock", 5: "overload"}

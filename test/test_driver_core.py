@@ -247,7 +247,18 @@ def test_joints_parameter_matches_the_robot_names_by_name_or_renames_in_order():
 
 
 def test_auto_substeps_keep_the_internal_step_at_most_0_5_ms():
+    """driver.auto_substeps: RK4 steps <= 0.5 ms; dc_motor in lockstep <= servo.DC_MOTOR_STEP_S = 50 µs (the step
+    test_tuner's dc_motor convergence test measures: 5 a 4 kHz period within 3.2e-4 of 80 kHz on L, 1 step 5 % high),
+    the tuner's own rule for it; realtime dc_motor keeps the 0.5 ms rule (20 steps cost more than a 1 kHz period)."""
+    from omx_control.tuner.rollout import auto_substeps as tuner_auto
     from omx_sim_driver.driver import auto_substeps
     assert [auto_substeps(r) for r in (1000.0, 4000.0, 500.0, 1500.0, 3000.0, 10000.0)] == [2, 1, 4, 2, 1, 1]
     assert lockstep_core(rate_hz=1000.0).plant.substeps == 2
     assert lockstep_core(rate_hz=1000.0, substeps=7).plant.substeps == 7
+    rates = (4000.0, 1000.0, 3000.0, 100.0)
+    assert [auto_substeps(r, "dc_motor", lockstep=True) for r in rates] == [5, 20, 7, 200]
+    assert [auto_substeps(r, "dc_motor", lockstep=True) for r in rates[:3]] == [tuner_auto("dc_motor", r)
+                                                                               for r in rates[:3]]
+    assert lockstep_core(rate_hz=4000.0, motor_model="dc_motor").plant.substeps == 5
+    assert lockstep_core(rate_hz=4000.0, motor_model="dc_motor", substeps=1).plant.substeps == 1
+    assert DriverCore(DriverConfig(rate_hz=1000.0, motor_model="dc_motor")).plant.substeps == 2   # realtime

@@ -48,7 +48,8 @@ from omx_control import laws, metrics
 from omx_control.kernel_cache import drop_stale_kernel_cache
 from omx_control.model import dynamics as _dyn
 from omx_control.model import load_robot
-from omx_sim_driver.servo import ServoBank, dc_step, ideal_joint_torque, load_servo_params, quantized_reading
+from omx_sim_driver.servo import (DC_MOTOR_STEP_S, ServoBank, dc_step, ideal_joint_torque, load_servo_params,
+                                  quantized_reading)
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
@@ -462,9 +463,6 @@ MAX_DELAY_PERIODS = 10
 """Largest command delay a task simulates (the controller's fallback gains are verified up to 10 periods)."""
 MAX_SUBSTEPS = 100
 """Most integration steps per control period a task asks for (`StepTask.substeps`)."""
-DC_MOTOR_STEP_S = 50e-6
-"""Longest integration step of `auto_substeps` for dc_motor: 5 steps a 4 kHz period are converged (L within 2.5e-5
-of 20 steps on the Table III sets), 1 is not (L 5 % high; see StepTask)."""
 
 
 def auto_substeps(motor_model: str, rate_hz: float) -> int:
