@@ -83,6 +83,16 @@ def assert_reaches(loop, target, within_s=2.0):
     assert settled is not None and settled <= (40.0 if slowed else within_s), loop.logs()
 
 
+def wait_still(loop, target, tolerance=1e-4, hold_s=0.3, timeout_s=10.0):
+    """Wait (at most timeout_s) until the arm has stayed within `tolerance` rad of `target` for `hold_s`: the tail
+    of the approach over (with fallback gains, on a loaded host, it lasts seconds), so that a window's hold
+    deviation measures what disturbed the arm, not how far it still had to go. Returns whether it got there."""
+    def still():
+        _, _, q, _ = loop.window(loop.now_ns() - int(hold_s * 1e9))
+        return len(q) >= 10 and float(np.abs(q - target).max()) < tolerance   # "sampled": a state every 10 ms
+    return loop.probe.wait_until(still, timeout_s, interval=0.05)
+
+
 def answered_window(loop, flood):
     """One window while the arm holds: a flood of 100 messages on each of the 6 input topics paced at 100/s (after
     the flood process has started and matched; ~1 s, longer when a loaded host slows the flood process) or 1 s
@@ -121,6 +131,8 @@ def test_flood_of_malformed_messages_on_every_input_keeps_the_loop(tmp_path, loa
         assert_reaches(loop, HOLD, within_s=6.0)
         target, totals = HOLD, {False: [0, 0], True: [0, 0]}
         for trial in range(2):
+            if not wait_still(loop, target):
+                print(f"{load} trial {trial}: the arm not yet within 1e-4 rad of its hold after 10 s")
             for flood in (False, True):
                 fraction, answered, published, t0, t1 = answered_window(loop, flood)
                 totals[flood][0] += answered
