@@ -168,7 +168,8 @@ class DriverNode(Node):
                                       "lockstep: wait this long for the answering command, s",
                                       float_range=(1e-4, 3600.0), read_only=True),
             substeps=declare(self, "substeps", d.substeps, "RK4 steps per control period, 0 = auto (internal "
-                             "step <= 0.5 ms: 2 at 1 kHz, 1 at 4 kHz; dc_motor in lockstep <= 50 us: 5 at 4 kHz)", int_range=(0, 1000), read_only=True),
+                             "step <= 0.5 ms: 2 at 1 kHz, 1 at 4 kHz; dc_motor in lockstep <= 50 us: 5 at 4 kHz)",
+                             int_range=(0, 1000), read_only=True),
             initial_positions=tuple(declare(self, "initial_positions", [0.0] * robot.n,
                                             "initial joint positions, rad", read_only=True)),
             payload_kg=declare(self, "payload", d.payload_kg, "point mass at the end effector, kg",

@@ -276,7 +276,8 @@ class Plant:
         if self.threads > 1:
             nb.set_num_threads(self.threads)
             integrate_period_parallel(self._args, self._q, self._dq, tau, damp, h, nsub, self._lower, self._upper,
-                                      self._viscous, self._coulomb, self._mapped, self._a_map, self._a_inv, self.threads)
+                                      self._viscous, self._coulomb, self._mapped, self._a_map, self._a_inv,
+                                      self.threads)
         else:
             integrate_period(self._args, self._scratch, self._q, self._dq, tau, damp, h, nsub, self._lower,
                              self._upper, self._viscous, self._coulomb, self._mapped, self._a_map, self._a_inv)

@@ -622,10 +622,9 @@ def forward_dynamics(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mass, c
 @nb.njit(**_JIT)
 def make_mapped_scratch(n):
     """Scratch of `forward_dynamics_mapped` (and of `forward_dynamics`: its first four entries ws, b, c, g) for an
-    n-joint chain: the workspace, the chain's B, C, G, an all-free mask, the chain-coordinate q, q̇, τ, q̈ and the
-    robot-coordinate system of a held joint."""
+    n-joint chain: the workspace, the chain's B, C, G, an all-free mask and the chain-coordinate q, q̇, τ, q̈."""
     return (make_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty(n), np.ones(n, dtype=np.bool_),
-            np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((n, n)), np.empty(n))
+            np.empty(n), np.empty(n), np.empty(n), np.empty(n))
 
 
 @nb.njit(**_JIT)
@@ -640,7 +639,7 @@ def forward_dynamics_mapped(q, dq, tau, free, a_map, a_inv, kind, joint_xyz, joi
     the chain's, so the reduced system is solved there, on the congruent terms B_θ = Aᵀ B_c A and
     Aᵀ (C_c q̇_c + G_c) = C_θ θ̇ + G_θ:  (B_θ)_ff θ̈_f = (τ_θ − C_θ θ̇ − G_θ)_f."""
     n = q.shape[0]
-    ws, b, c, g, all_free, qc, dqc, tauc, ddqc, m_r, rhs_r = scratch
+    ws, b, c, g, all_free, qc, dqc, tauc, ddqc = scratch
     held = False
     for i in range(n):
         acc_q = 0.0
@@ -666,6 +665,7 @@ def forward_dynamics_mapped(q, dq, tau, free, a_map, a_inv, kind, joint_xyz, joi
         for m in range(n):
             acc += c[k, m] * dqc[m]
         tauc[k] = acc
+    # the robot-coordinate system into the workspace's chunk arrays (B, C, G are copied out already)
     lanes, lo, rw, y, fw, aw, xw = ws[0], ws[10], ws[11], ws[12], ws[19], ws[20], ws[24]
     for i in range(n):
         acc = tau[i]
