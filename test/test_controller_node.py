@@ -645,6 +645,63 @@ def test_a_goal_received_before_the_first_state_is_applied_at_the_first(launch):
     assert proc.stop() == 0
 
 
+def stamp_of(msg):
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def test_start_up_answers_a_fresh_state_first_not_one_delivered_late(launch):
+    """Issue 11 (the first command within one period of the first state): a new reader may get its first states
+    late (measured ~190-340 ms old in some start-ups of the realtime loop). With wall-clock stamps the controller
+    passes over first states older than START_MAX_AGE_NS = 5 ms (`startup_skipped_states` in diagnostics, one log
+    line) and answers a fresh one first: here 0.3 s of states stamped 300 ms ago, then fresh ones; no command
+    answers an old one."""
+    proc = launch("omx_controller", "--ros-args", "-r", "__ns:=/fresh", "-p", "fallback_gains:=false")
+    probe = ControllerProbe("/fresh")
+    try:
+        assert wait_for_log(proc, "ready", 30.0), proc.stderr
+        assert probe.wait_for_subscribers(probe.states, timeout=20.0)
+        old = set()
+        for _ in range(30):                                   # 0.3 s, within START_WAIT_S of the first
+            old.add(probe.publish_state(np.zeros(4), stamp_ns=probe.now_ns() - 300_000_000))
+            probe.spin(0.01)
+        fresh = set()
+        assert probe.retry_until(lambda: fresh.add(probe.publish_state(np.zeros(4))),
+                                 lambda: len(probe.received["goal_current"]) > 0, 10.0, period=0.01), proc.stderr
+        answered = [stamp_of(m) for m in probe.received["goal_current"]]
+        assert answered[0] in fresh and not old.intersection(answered)
+        values = loop_values(probe, lambda v: int(v["startup_skipped_states"]) >= 1)
+        print(f"passed over {values['startup_skipped_states']} of the 30 old states at start-up")
+        assert wait_for_log(proc, "older one(s) passed over at start-up", 5.0), proc.stderr
+    finally:
+        probe.close()
+    assert proc.stop() == 0
+
+
+def test_start_up_with_only_late_states_answers_after_the_start_wait(launch):
+    """Stamps that are all 50 ms old (a driver on a clock 50 ms behind): the controller still starts, START_WAIT_S
+    = 0.5 s after the first of them arrived, answering one of them (the stale check, stale_timeout 0.2 s, then
+    judges every later one as usual: 50 ms is fresh enough)."""
+    import time
+    proc = launch("omx_controller", "--ros-args", "-r", "__ns:=/late", "-p", "fallback_gains:=false")
+    probe = ControllerProbe("/late")
+    try:
+        assert wait_for_log(proc, "ready", 30.0), proc.stderr
+        assert probe.wait_for_subscribers(probe.states, timeout=20.0)
+        sent = {}
+        assert probe.retry_until(lambda: sent.setdefault(probe.publish_state(np.zeros(4), stamp_ns=probe.now_ns()
+                                                                             - 50_000_000), time.monotonic()),
+                                 lambda: len(probe.received["goal_current"]) > 0, 10.0, period=0.01), proc.stderr
+        first = stamp_of(probe.received["goal_current"][0])
+        assert first in sent
+        waited = sent[first] - min(sent.values())
+        print(f"first answer to a state sent {waited:.3f} s after the first late one")
+        assert waited >= 0.45                   # START_WAIT_S after the first one the controller received
+        assert wait_for_log(proc, "older one(s) passed over at start-up", 5.0), proc.stderr
+    finally:
+        probe.close()
+    assert proc.stop() == 0
+
+
 def test_joint_states_with_extra_and_reordered_joints_are_answered(probe, controller):
     """Issue 13: joint_states as ros2_control's joint_state_broadcaster publishes the OM-X — the arm joints plus
     `gripper_left_joint`, in its own order — are answered like the arm's own: the command is G(θ) + Kp(θd − θ) for

@@ -141,7 +141,7 @@ def test_flood_of_malformed_messages_on_every_input_keeps_the_loop(tmp_path, loa
                 print(f"{load} trial {trial} {'flood' if flood else 'no flood'}: answered {100 * fraction:.2f} % "
                       f"of {published} samples, hold deviation {deviation:.1e} rad")
                 assert loop.driver.running and loop.controller.running
-                assert deviation <= 1e-3
+                assert deviation <= 1e-3, loop.logs()
             target = GOAL if trial % 2 == 0 else HOLD
             print(f"{load} trial {trial}: ", end="")
             assert_reaches(loop, target)

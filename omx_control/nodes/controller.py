@@ -92,6 +92,8 @@ MAX_TRAJECTORY_BYTES = 256 * 1024  # ~1600 points of 4 joints with positions, ve
 CONTROLLER_NAME = "pdgc_controller"
 MAX_TRAJECTORY_START_OFFSET_S = 60.0  # a trajectory stamped further from the samples' time is refused
 GAIN_RANGE = (1e-9, 1e6)   # descriptor range of kp, kd (> 0); validate() checks finiteness too
+START_MAX_AGE_NS = 5_000_000   # the first state answered is at most this old (wall-clock stamps: realtime drivers)...
+START_WAIT_S = 0.5             # ... unless none is for this long after the first one arrived (then the first comes)
 
 
 def controller_defaults():
@@ -216,6 +218,8 @@ class Controller(Node):
         self.warnings = runtime.ThrottledWarnings(self, period=1.0)
         self.bad_states = 0
         self.stale_samples = 0
+        self.startup_skipped = 0       # states passed over at start-up for being older than START_MAX_AGE_NS
+        self._first_arrival = None     # time.monotonic() of the first valid sample
         self._epoch_ns = None          # stamp of the first sample: t = 0 of the references
         self._t_last = 0.0             # s since epoch, last answered sample
         self._q_last = None
@@ -430,13 +434,15 @@ class Controller(Node):
 
     def _fresh(self, q, stamp_ns, age_ns):
         """Bookkeeping of one valid sample: False if it is stale (not to be answered). The first
-        sample starts the clock and the hold. The first fresh one after stale ones holds its own
+        sample (at start-up the first fresh one: `_obsolete_at_start`) starts the clock and the hold. The first fresh one after stale ones holds its own
         position (bumpless resume: the arm ran without our commands for more than stale_timeout of
         sample time) unless a goal came meanwhile or the sample clock hardly advanced (a stalled
         lockstep driver: nothing moved); a clock that went back (a new lockstep driver) starts a new
         epoch and holds. Log lines go to the timer."""
         self._last_arrival = time.monotonic()
         if self._epoch_ns is None:
+            if self._obsolete_at_start(age_ns):
+                return False                         # not answered (the subscription offers no older one)
             self._start(q, stamp_ns)
             return True
         if self._stamp_check and age_ns > self.stale_timeout_ns:
@@ -478,10 +484,28 @@ class Controller(Node):
         clock = self._clock
         return clock.now().nanoseconds if clock.ros_time_is_active else time.time_ns()
 
+    def _obsolete_at_start(self, age_ns):
+        """Start-up: is this first valid state too old to be the first one answered? A new reader may get its first
+        states from the middleware late, in a burst (measured here: the first states ~190-340 ms old in some
+        start-ups, then fresh ones every period): answering one is a command for an obsolete state. So with
+        wall-clock stamps (|age| < 1 s) the first answer waits for a state at most START_MAX_AGE_NS old, for at
+        most START_WAIT_S; stamps on another clock (a lockstep driver's sample time) are not judged."""
+        if abs(age_ns) >= 1_000_000_000 or age_ns <= START_MAX_AGE_NS:
+            return False
+        if self._first_arrival is None:
+            self._first_arrival = self._last_arrival
+        if self._last_arrival - self._first_arrival > START_WAIT_S:
+            return False
+        self.startup_skipped += 1
+        return True
+
     def _start(self, q, stamp_ns):
         """First sample: clock epoch, hold the measured position (or apply an early goal)."""
         self._epoch_ns = self._answering_since_ns = stamp_ns
         age = self._now_ns() - stamp_ns
+        if self.startup_skipped:
+            self._events.append(("info", f"first answer to a joint_states {age * 1e-6:.3f} ms old: "
+                                         f"{self.startup_skipped} older one(s) passed over at start-up"))
         self._stamp_check = abs(age) < 1_000_000_000
         self.schedule.hold(q, 0.0)
         if self._pending_goal is not None:
@@ -741,7 +765,7 @@ class Controller(Node):
             "answered_states": self.answered_count, "skipped_states": self.states.skipped,
             "unanswered_samples": self.sample_gaps,
             "bad_states": self.bad_states, "ignored_joints": self.ignored_joints,
-            "stale_states": self.stale_samples, "stale": self._stale,
+            "stale_states": self.stale_samples, "stale": self._stale, "startup_skipped_states": self.startup_skipped,
             "answered_rate_hz": "unknown" if rate is None else f"{rate:.1f}",
             "command_delay_periods": "unknown" if self._delay_measured is None else self._delay_measured,
             **{f"state_age_{name}_ms": f"{1e3 * value:.3f}" for name, value in
