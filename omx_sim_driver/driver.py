@@ -34,7 +34,7 @@ from omx_control.joint_io import JointInputError, JointOrder
 from omx_control.timing import DelayHistogram
 
 from .plant import Plant
-from .servo import DC_MOTOR_STEP_S, HARDWARE_ERROR_BITS, MOTOR_MODELS, ConfigError, ServoBank, load_servo_params
+from .servo import HARDWARE_ERROR_BITS, MOTOR_MODELS, ConfigError, ServoBank, dc_motor_substeps, load_servo_params
 
 MODES = ("realtime", "lockstep")
 #: A command beyond this many times the Current Limit (A, or its torque in N·m) is not a saturating
@@ -89,7 +89,7 @@ def auto_substeps(rate_hz: float, motor_model: str = "ideal", lockstep: bool = F
     dc_motor keeps the 0.5 ms rule: 20 dc steps cost ~1.3 ms here, more than a 1 kHz period (its accelerations,
     and the phase-trajectory length L, are then coarser: run lockstep to measure them)."""
     if motor_model == "dc_motor" and lockstep:
-        return max(1, math.ceil(1.0 / (rate_hz * DC_MOTOR_STEP_S) - 1e-9))
+        return dc_motor_substeps(rate_hz)
     return max(1, math.ceil(1.0 / (rate_hz * AUTO_STEP_S) - 1e-9))
 
 

@@ -35,13 +35,19 @@ MOTOR_MODELS = ("ideal", "dc_motor")
 #: Longest integration step (s) dc_motor wants: the back-EMF damping of the voltage-saturated motor (K_t K_b / R_a
 #: = 0.80 N·m·s/rad) is stiff on the OM-X's wrist joint; 5 steps a 4 kHz period are converged (the tuner's L within
 #: 2.5e-5 of 20 steps on the Table III sets), 1 is not (L 5 % high). Used by the driver's (lockstep) and the
-#: tuner's automatic substeps.
+#: tuner's automatic substeps (`dc_motor_substeps`).
 DC_MOTOR_STEP_S = 50e-6
 OVERLOAD_BIT = 5
 HARDWARE_ERROR_BITS = {0: "input voltage", 2: "overheating", 3: "motor encoder",
                        4: "electrical shock", 5: "overload"}
 WATCHDOG_TRIPPED = -1
 _TIME_EPS = 1e-9  # s, tolerance when comparing accumulated firmware timers with a window
+
+
+def dc_motor_substeps(rate_hz: float) -> int:
+    """Integration steps per control period of 1/rate_hz s, each at most DC_MOTOR_STEP_S (5 at 4 kHz, 20 at 1 kHz):
+    the driver's (lockstep) and the tuner's automatic substeps for dc_motor."""
+    return max(1, math.ceil(1.0 / (rate_hz * DC_MOTOR_STEP_S) - 1e-9))
 
 
 # --------------------------------------------------------------------------------------------- raw units

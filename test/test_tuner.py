@@ -440,7 +440,7 @@ def test_fast_engine_dc_motor_matches_the_plant_engine_and_converges_with_subste
     """`--motor-model dc_motor` on the fast kernel: seed 001 eq. (1) L İ + R_a I + K_b q̇ = u with the current loop
     eq. (33) and the 12 V rail, by `servo.dc_step` per joint and integration step as ServoBank.motor_torque /
     follow_velocity give it to the Plant. Table III sets, 4 kHz:
-    - one step a period (the driver's auto at 4 kHz) equals the plant engine at one RK4 step a period: integral
+    - one step a period (the realtime driver's auto at 4 kHz) equals the plant engine at one RK4 step a period: integral
       indices within 1e-4 (measured 7e-6), L within 1 % (0.57 %);
     - with substeps = 5 both are converged: the fast kernel within 0.5 % of the Plant at 20 RK4 steps a period
       (80 kHz) on IAE..ITSE and L (measured 2e-6 and 3.2e-4); at one step a period L is 5 % high (the back-EMF

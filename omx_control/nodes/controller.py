@@ -92,6 +92,7 @@ MAX_TRAJECTORY_BYTES = 256 * 1024  # ~1600 points of 4 joints with positions, ve
 CONTROLLER_NAME = "pdgc_controller"
 MAX_TRAJECTORY_START_OFFSET_S = 60.0  # a trajectory stamped further from the samples' time is refused
 GAIN_RANGE = (1e-9, 1e6)   # descriptor range of kp, kd (> 0); validate() checks finiteness too
+WALL_CLOCK_AGE_NS = 1_000_000_000   # stamps within this of the node's clock at the first sample are on its clock
 START_MAX_AGE_NS = 5_000_000   # the first state answered is at most this old (wall-clock stamps: realtime drivers)...
 START_WAIT_S = 0.5             # ... unless none is for this long after the first one arrived (then the first comes)
 
@@ -434,11 +435,11 @@ class Controller(Node):
 
     def _fresh(self, q, stamp_ns, age_ns):
         """Bookkeeping of one valid sample: False if it is stale (not to be answered). The first
-        sample (at start-up the first fresh one: `_obsolete_at_start`) starts the clock and the hold. The first fresh one after stale ones holds its own
-        position (bumpless resume: the arm ran without our commands for more than stale_timeout of
-        sample time) unless a goal came meanwhile or the sample clock hardly advanced (a stalled
-        lockstep driver: nothing moved); a clock that went back (a new lockstep driver) starts a new
-        epoch and holds. Log lines go to the timer."""
+        sample (at start-up the first fresh one: `_obsolete_at_start`) starts the clock and the hold.
+        The first fresh one after stale ones holds its own position (bumpless resume: the arm ran
+        without our commands for more than stale_timeout of sample time) unless a goal came meanwhile
+        or the sample clock hardly advanced (a stalled lockstep driver: nothing moved); a clock that
+        went back (a new lockstep driver) starts a new epoch and holds. Log lines go to the timer."""
         self._last_arrival = time.monotonic()
         if self._epoch_ns is None:
             if self._obsolete_at_start(age_ns):
@@ -488,9 +489,9 @@ class Controller(Node):
         """Start-up: is this first valid state too old to be the first one answered? A new reader may get its first
         states from the middleware late, in a burst (measured here: the first states ~190-340 ms old in some
         start-ups, then fresh ones every period): answering one is a command for an obsolete state. So with
-        wall-clock stamps (|age| < 1 s) the first answer waits for a state at most START_MAX_AGE_NS old, for at
-        most START_WAIT_S; stamps on another clock (a lockstep driver's sample time) are not judged."""
-        if abs(age_ns) >= 1_000_000_000 or age_ns <= START_MAX_AGE_NS:
+        wall-clock stamps (|age| < WALL_CLOCK_AGE_NS) the first answer waits for a state at most START_MAX_AGE_NS
+        old, for at most START_WAIT_S; stamps on another clock (a lockstep driver's sample time) are not judged."""
+        if abs(age_ns) >= WALL_CLOCK_AGE_NS or age_ns <= START_MAX_AGE_NS:
             return False
         if self._first_arrival is None:
             self._first_arrival = self._last_arrival
@@ -506,7 +507,7 @@ class Controller(Node):
         if self.startup_skipped:
             self._events.append(("info", f"first answer to a joint_states {age * 1e-6:.3f} ms old: "
                                          f"{self.startup_skipped} older one(s) passed over at start-up"))
-        self._stamp_check = abs(age) < 1_000_000_000
+        self._stamp_check = abs(age) < WALL_CLOCK_AGE_NS
         self.schedule.hold(q, 0.0)
         if self._pending_goal is not None:
             (apply, what), self._pending_goal = self._pending_goal, None

@@ -98,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="servo motor model (default ideal, seed 000's; dc_motor: seed 001's electrical dynamics)")
     p.add_argument("--substeps", type=_count(0), default=0, metavar="N",
                    help="integration steps per control period (default 0 = auto: 1 for the ideal motor, steps of at "
-                        "most 50 us for dc_motor, 5 at 4 kHz; the driver's auto is 1 at 4 kHz)")
+                        "most 50 us for dc_motor, 5 at 4 kHz, as the lockstep driver's auto)")
     p.add_argument("--quantize", action="store_true", help="the driver's quantize: reports in 4096 pulses/rev and 0.229 rpm, goal current in 2.69 mA")
     p.add_argument("--integrator", choices=("verlet", "heun"), default="verlet",
                    help="fast engine's integrator, --substeps steps per control period (default verlet: one "

@@ -48,7 +48,7 @@ from omx_control import laws, metrics
 from omx_control.kernel_cache import drop_stale_kernel_cache
 from omx_control.model import dynamics as _dyn
 from omx_control.model import load_robot
-from omx_sim_driver.servo import (DC_MOTOR_STEP_S, ServoBank, dc_step, ideal_joint_torque, load_servo_params,
+from omx_sim_driver.servo import (ServoBank, dc_motor_substeps, dc_step, ideal_joint_torque, load_servo_params,
                                   quantized_reading)
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
@@ -467,10 +467,11 @@ MAX_SUBSTEPS = 100
 
 def auto_substeps(motor_model: str, rate_hz: float) -> int:
     """Integration steps per control period that the motor model needs: 1 for the ideal motor (within 0.15 % of
-    20 kHz RK4 at 4 kHz); dc_motor: steps of at most DC_MOTOR_STEP_S (5 at 4 kHz, 20 at 1 kHz)."""
+    20 kHz RK4 at 4 kHz); dc_motor: `servo.dc_motor_substeps` (steps of at most 50 µs: 5 at 4 kHz, 20 at 1 kHz), at
+    most MAX_SUBSTEPS."""
     if motor_model != "dc_motor":
         return 1
-    return min(MAX_SUBSTEPS, max(1, math.ceil(1.0 / (rate_hz * DC_MOTOR_STEP_S) - 1e-9)))
+    return min(MAX_SUBSTEPS, dc_motor_substeps(rate_hz))
 
 
 def holding_torque(task, robot) -> np.ndarray:
@@ -494,7 +495,8 @@ class StepTask:
     torque at q0 acts until the first one does);
     motor_model: the servo's (`ideal` or `dc_motor`, both engines); quantize: the driver's `quantize` — the
     controller and the indices see the servo's reports (4096 pulses/rev, 0.229 rpm), goal currents in 2.69 mA LSB;
-    substeps: integration steps per control period (the driver's `substeps`; its auto value is 1 at 4 kHz). The
+    substeps: integration steps per control period (the driver's `substeps`; its auto value at 4 kHz is 1, 5 for
+    dc_motor in lockstep). The
     ideal motor needs 1 (within 0.15 % of 20 kHz RK4). dc_motor needs 5 at 4 kHz for L: the back-EMF damping of the
     voltage-saturated motor, K_t K_b / R_a = 0.80 N·m·s/rad, is stiff on the light wrist joint, and at one step per
     period joint 4's velocity after the first period is −4.69 rad/s against −2.72 (L 5 % high, the integral indices
