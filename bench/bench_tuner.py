@@ -1,7 +1,8 @@
 """Benchmark of the GA tuner (issue 8): `omx_tuner --all` at the paper's settings, against a per-individual loop.
 
 Prints, for the paper's budget (5 criteria × population 100 × 90 generations of 1 s rollouts at 4 kHz):
-  * wall time of the five GA runs (the tuner's fast engine, all cores), rollouts run / aborted, rollouts/s;
+  * wall time of the five GA runs side by side (`ga.tune_many`, the tuner's fast engine, all cores), rollouts
+    run / aborted, rollouts/s, and of the same five one after the other (`ga.tune`), measured in the same run;
   * the per-individual baseline measured in the same run: one gain set at a time through the driver's Plant
     (RK4, 1 substep per period) + the controller's numpy law in a Python loop over the samples — the
     "per-individual RK4 loop" of the issue — timed on a few rollouts and extrapolated to the budget;
@@ -77,28 +78,35 @@ def main() -> int:
     dc_fast(pop_kp, pop_kd)
     dc_rate = args.population / (time.perf_counter() - start)
 
-    # the five GA runs (what `omx_tuner --all` does, without the file writing and plots)
-    rows, total, aborted = [], 0, 0
+    # the five GA runs side by side (what `omx_tuner --all` does, without the file writing and plots), and the
+    # same five one after the other (each generation's offspring of one GA per kernel call), measured here
+    every = [ga.TuningSettings(criterion=criterion, population=args.population, generations=args.generations,
+                               seed=0, integrator=args.integrator, early_abort=not args.no_abort)
+             for criterion in ga.CRITERIA]
     start = time.perf_counter()
-    for criterion in ga.CRITERIA:
-        settings = ga.TuningSettings(criterion=criterion, population=args.population,
-                                     generations=args.generations, seed=0, integrator=args.integrator,
-                                     early_abort=not args.no_abort)
-        result = ga.tune(task, settings)
+    results = ga.tune_many(task, every)
+    wall = time.perf_counter() - start
+    start = time.perf_counter()
+    alone = [ga.tune(task, settings) for settings in every]
+    wall_alone = time.perf_counter() - start
+    rows, total, aborted = [], 0, 0
+    for settings, result, single in zip(every, results, alone):
         total += result.evaluations
         aborted += result.aborted
-        pkp, pkd = report.paper_gains(criterion)
+        pkp, pkd = report.paper_gains(settings.criterion)
         paper = ga.CostFunction(task, settings)(np.concatenate([pkp, pkd])[None])[0]
-        rows.append((criterion, result.cost, paper, result.elapsed_s))
-        print(f"  {criterion:5s} tuned {result.cost:.6g}  Table III {paper:.6g}  ratio {result.cost / paper:.4f}"
-              f"  {result.elapsed_s:.1f} s", flush=True)
-    wall = time.perf_counter() - start
+        rows.append((settings.criterion, result.cost, paper))
+        same = "same as alone" if (result.cost == single.cost and np.array_equal(result.kp, single.kp)
+                                   and np.array_equal(result.kd, single.kd)) else "DIFFERS from alone"
+        print(f"  {settings.criterion:5s} tuned {result.cost:.6g}  Table III {paper:.6g}  ratio "
+              f"{result.cost / paper:.4f}  ({same}: {single.elapsed_s:.1f} s alone)", flush=True)
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     baseline = per_rollout * total
     print(f"budget: 5 x {args.population} x {args.generations} -> {total} rollouts of {task.duration_s} s at "
           f"{task.rate_hz:g} Hz ({aborted} stopped early: could not survive), integrator {args.integrator}, "
           f"{nb.config.NUMBA_NUM_THREADS} numba threads")
-    print(f"wall time (5 GA runs): {wall:.1f} s   -> {total / wall:.0f} rollouts/s")
+    print(f"wall time, 5 GA runs side by side: {wall:.1f} s   -> {total / wall:.0f} rollouts/s; one after the other: "
+          f"{wall_alone:.1f} s -> side by side {wall_alone / wall:.2f}x faster")
     print("kernel alone (one population, no abort): " + ", ".join(
         f"{rate:.0f} rollouts/s on {threads} thread(s)" for threads, rate in kernel_rate.items()))
     print(f"per-individual baseline (Plant RK4 + numpy law, Python loop): {per_rollout * 1e3:.1f} ms/rollout "
@@ -107,7 +115,7 @@ def main() -> int:
           f"{dc_plant * 1e3:.0f} ms/rollout -> speed-up {dc_rate * dc_plant:.0f}x "
           f"(ideal motor, 1 step: {kernel_rate[nb.config.NUMBA_NUM_THREADS]:.0f} rollouts/s)")
     print(f"peak memory (max RSS): {peak_mib:.0f} MiB")
-    beaten = sum(1 for _, t, p, _ in rows if t <= p)
+    beaten = sum(1 for _, t, p in rows if t <= p)
     print(f"tuned cost <= Table III cost: {beaten}/5")
 
     # the CLI as a user runs it (same settings), in its own process

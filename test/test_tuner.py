@@ -18,7 +18,7 @@ from omx_control.config import config_path
 from omx_control.model import load_robot
 from omx_control.tuner import ga, report
 from omx_control.tuner.cli import main as tuner_main
-from omx_control.tuner.rollout import FastRollout, StepTask, plant_rollout
+from omx_control.tuner.rollout import INDEX_NAMES, FastRollout, StepTask, plant_rollout
 from omx_sim_driver.servo import ServoBank, ideal_joint_torque, load_servo_params
 
 ROBOT = load_robot("omx_x")
@@ -176,6 +176,42 @@ def test_ga_same_seed_gives_the_same_gains_and_cost_and_early_abort_changes_noth
     assert other.cost != a.cost
 
 
+def test_five_gas_side_by_side_give_each_ones_own_run_bit_for_bit():
+    """Issue 8, `omx_tuner --all`: the five criteria tuned side by side (`ga.tune_many`, one kernel call per
+    generation for the five populations, each arm's early abort on its own GA's criterion) give every GA's gains,
+    cost, history and counters of its own `ga.tune` run exactly."""
+    from dataclasses import replace
+    task = StepTask(duration_s=0.5)
+    every = [ga.TuningSettings(criterion=c, population=20, generations=8, seed=5) for c in ga.CRITERIA]
+    together = ga.tune_many(task, every)
+    for settings, side in zip(every, together):
+        alone = ga.tune(task, settings)
+        assert side.cost == alone.cost and side.history == alone.history, settings.criterion
+        assert np.array_equal(side.kp, alone.kp) and np.array_equal(side.kd, alone.kd)
+        assert (side.evaluations, side.aborted, side.unstable) == (alone.evaluations, alone.aborted, alone.unstable)
+        assert side.side_by_side == 5 and alone.side_by_side == 1 and side.generation == 8
+    assert sum(r.aborted for r in together) == 3          # the per-arm abort ran (ptl's: this seed)
+    with pytest.raises(ValueError, match="population"):
+        ga.tune_many(task, [every[0], replace(every[1], population=24)])
+
+
+def test_each_arm_stops_early_on_its_own_criterion():
+    """rollout._chunk's per-arm abort (abort_codes): arms of one call watching different indices stop exactly
+    as they do alone, and an arm watching nothing runs to t_f."""
+    fast = FastRollout(StepTask(duration_s=0.4))
+    free = fast(KP, KD).indices
+    watch = ["IAE", "ISE", None, "L", "ITAE"]
+    above = np.array([0.5 * free[w][i] if w else 0.0 for i, w in enumerate(watch)])
+    mixed = fast(KP, KD, abort_index=watch, abort_above=above).indices
+    assert mixed["aborted"].tolist() == [True, True, False, True, True]
+    for i, w in enumerate(watch):
+        one = fast(KP[i:i + 1], KD[i:i + 1], abort_index=w, abort_above=above[i:i + 1]).indices
+        assert all(one[k][0] == mixed[k][i] for k in INDEX_NAMES), w
+    assert all(mixed[k][2] == free[k][2] for k in INDEX_NAMES)
+    with pytest.raises(ValueError, match="not one of"):
+        fast(KP, KD, abort_index=["IAE", "XX", None, "L", "ITAE"], abort_above=above)
+
+
 @pytest.mark.parametrize("algorithm", ["de", "cmaes"])
 def test_de_and_cmaes_are_seeded_and_stay_inside_the_bounds(algorithm):
     """--algorithm de|cmaes (pymoo DE, CMAES): same seed → same result; gains inside the default bounds."""
@@ -299,6 +335,30 @@ def test_cli_sigterm_writes_the_best_so_far_marked_interrupted_and_exits_130(tmp
     assert record["interrupted"] is True and record["generation"] >= 1
     assert "INTERRUPTED after generation" in out.read_text()
     report.read_gains(out)
+
+
+def test_cli_all_sigterm_writes_every_criterions_best_so_far_and_exits_130(tmp_path):
+    """Issue 8, --all (five GAs side by side): SIGTERM → each criterion's best so far written, marked interrupted
+    at the generation reached, exit 130, no table."""
+    proc = subprocess.Popen([str(BIN / "omx_tuner"), "--all", "--population", "12", "--generations", "100000",
+                             "--duration", "0.2", "--output-dir", str(tmp_path), "--no-plot"],
+                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        lines = [proc.stderr.readline() for _ in range(5)]   # generation 1 of each of the five
+        assert all("gen   1/" in line for line in lines), lines
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted (iae after generation" in err
+    assert "criterion gains" not in out                       # no Table IV-like table for an interrupted run
+    for criterion in ga.CRITERIA:
+        record = json.loads((tmp_path / f"tuned_{criterion}.yaml.json").read_text())
+        assert record["interrupted"] is True and record["generation"] >= 1, criterion
+        assert record["ga"]["side_by_side"] == 5
+        report.read_gains(tmp_path / f"tuned_{criterion}.yaml")
 
 
 def _get_gains(probe, names=("kp", "kd", "control_law")):

@@ -1,13 +1,14 @@
-# omx_tuner 0.1.0 2026-12-16T09:14:13+00:00: seed 000 GA tuning (issue 8), completed 90 generations
-# criterion iae: cost = IAE + rho*sum(e^2(tf)) = 0.186704  (rho 1e+06)
-# predicted indices (DESIGN §7): IAE 0.186704, ISE 0.136887, ITAE 0.00951788, ITSE 0.00599043, L 383.178, ONI 2799.23, J0 6.49578e-23
-# GA: ga, population 100, generations 90, seed 0, bounds kp [0.5, 100.0] kd [0.01, 5.0], 8525 rollouts (4155 stopped early) in 16.34 s, 30 gain sets refused by the sample-rate check
-# plant: robot omx_x, step 0.785398 rad -> goal [0.785398, -0.785398, -0.785398, -0.785398], t_f 1.0 s, rate 4000 Hz (ZOH), |u| <= 4.0 N·m, law pdgc, motor ideal, quantize False, payload(s) [0.0] kg, integrator verlet
-# sample-rate check at 4000 Hz (omx_control.stability, start/mid/goal poses): stable, max spectral radius 0.9935
-# Table III gains on the same plant: cost 0.206321 (tuned/paper 0.9049)
+# omx_tuner 0.1.0 2026-12-16T23:23:36+00:00: seed 000 GA tuning (issue 8), completed 90 generations
+# criterion iae: cost = IAE + rho*sum(e^2(tf)) = 0.187003  (rho 1e+06)
+# predicted indices (DESIGN §7): IAE 0.187003, ISE 0.13615, ITAE 0.00947102, ITSE 0.00588837, L 391.784, ONI 2877.58, J0 1.02462e-19
+# GA: ga, population 100, generations 90, seed 0, bounds kp [0.5, 100.0] kd [0.01, 5.0], 8524 rollouts (4205 stopped early) in 23.171 s (with 4 other GAs side by side), 31 gain sets refused by the sample-rate check
+# plant: robot omx_x, step 0.785398 rad -> goal [0.785398, -0.785398, -0.785398, -0.785398], t_f 1.0 s, rate 4000 Hz (ZOH), |u| <= 4.0 N·m, law pdgc, motor ideal, quantize False, payload(s) [0.0] kg, integrator verlet (1 step(s) a period), commands act 0 period(s) after their sample
+# sample-rate check at 4000 Hz with 0 period(s) of delay (omx_control.stability, start/mid/goal poses): stable, max spectral radius 0.9943
+# over the workspace (729 poses of joints 2-4 over their limits): 0 unstable, max spectral radius 0.9979
+# Table III gains on the same plant: cost 0.206321 (tuned/paper 0.9064)
 # Use: omx_controller --ros-args --params-file tuned_iae.yaml    (sidecar: tuned_iae.yaml.json)
 /**/pdgc_controller:
   ros__parameters:
     control_law: pdgc
-    kp: [13.14994, 35.94591, 99.97888, 97.61626]
-    kd: [0.5499168, 1.678754, 0.5674798, 0.2686294]
+    kp: [9.393641, 29.36447, 99.99792, 99.98572]
+    kd: [0.4476242, 1.430689, 0.5654605, 0.2549022]

@@ -1,13 +1,14 @@
-# omx_tuner 0.1.0 2026-12-16T09:14:27+00:00: seed 000 GA tuning (issue 8), completed 90 generations
-# criterion ise: cost = ISE + rho*sum(e^2(tf)) = 0.119657  (rho 1e+06)
-# predicted indices (DESIGN §7): IAE 0.203336, ISE 0.119657, ITAE 0.0108484, ITSE 0.00452752, L 236.895, ONI 1979.78, J0 1.81171e-10
-# GA: ga, population 100, generations 90, seed 0, bounds kp [0.5, 100.0] kd [0.01, 5.0], 8524 rollouts (4438 stopped early) in 13.348 s, 31 gain sets refused by the sample-rate check
-# plant: robot omx_x, step 0.785398 rad -> goal [0.785398, -0.785398, -0.785398, -0.785398], t_f 1.0 s, rate 4000 Hz (ZOH), |u| <= 4.0 N·m, law pdgc, motor ideal, quantize False, payload(s) [0.0] kg, integrator verlet
-# sample-rate check at 4000 Hz (omx_control.stability, start/mid/goal poses): stable, max spectral radius 0.9957
-# Table III gains on the same plant: cost 0.12299 (tuned/paper 0.9729)
+# omx_tuner 0.1.0 2026-12-16T23:23:36+00:00: seed 000 GA tuning (issue 8), completed 90 generations
+# criterion ise: cost = ISE + rho*sum(e^2(tf)) = 0.119844  (rho 1e+06)
+# predicted indices (DESIGN §7): IAE 0.2058, ISE 0.119844, ITAE 0.0114866, ITSE 0.00457223, L 249.018, ONI 2077.85, J0 3.01415e-10
+# GA: ga, population 100, generations 90, seed 0, bounds kp [0.5, 100.0] kd [0.01, 5.0], 8524 rollouts (4464 stopped early) in 23.171 s (with 4 other GAs side by side), 31 gain sets refused by the sample-rate check
+# plant: robot omx_x, step 0.785398 rad -> goal [0.785398, -0.785398, -0.785398, -0.785398], t_f 1.0 s, rate 4000 Hz (ZOH), |u| <= 4.0 N·m, law pdgc, motor ideal, quantize False, payload(s) [0.0] kg, integrator verlet (1 step(s) a period), commands act 0 period(s) after their sample
+# sample-rate check at 4000 Hz with 0 period(s) of delay (omx_control.stability, start/mid/goal poses): stable, max spectral radius 0.9957
+# over the workspace (729 poses of joints 2-4 over their limits): 0 unstable, max spectral radius 0.9974
+# Table III gains on the same plant: cost 0.12299 (tuned/paper 0.9744)
 # Use: omx_controller --ros-args --params-file tuned_ise.yaml    (sidecar: tuned_ise.yaml.json)
 /**/pdgc_controller:
   ros__parameters:
     control_law: pdgc
-    kp: [8.48583, 60.35981, 13.23798, 18.99722]
-    kd: [0.4418988, 2.23237, 0.8560537, 0.09331562]
+    kp: [10.76925, 35.33925, 12.18766, 26.2701]
+    kd: [0.551812, 1.358308, 0.7862112, 0.1167675]

@@ -166,14 +166,19 @@ def evaluate_gains(cost_fn, kp, kd, record=False):
     return float(cost[0]), scenarios, indices, results[0]
 
 
-def run_one(task, settings, output: Path, quiet: bool, record: bool = False):
-    """Tune one criterion, write YAML + sidecar; returns (result, record dict, rollouts of tuned and paper)."""
-    from . import ga, report
+def tune_criteria(task, settings: list, quiet: bool) -> list:
+    """The GAs of `settings` (one, or the five of --all side by side: `ga.tune_many`), with progress lines."""
+    from . import ga
     from .cluster import ClusterError
     try:
-        result = ga.tune(task, settings, progress=_progress(settings.criterion, quiet))
+        return ga.tune_many(task, settings, progress=[_progress(s.criterion, quiet) for s in settings])
     except ClusterError as err:
         raise UsageError(str(err)) from None
+
+
+def write_result(task, settings, result, output: Path, record: bool = False):
+    """A tuned result's YAML + sidecar; returns (record dict, rollouts of tuned and paper)."""
+    from . import ga, report
     # the YAML holds 7 significant digits: the figures reported are those of the gains as written
     result.kp, result.kd = (np.array([float(f"{v:.7g}") for v in g]) for g in (result.kp, result.kd))
     cost_fn = ga.CostFunction(task, replace(settings, cluster=None))     # a few recorded rollouts: here
@@ -190,7 +195,7 @@ def run_one(task, settings, output: Path, quiet: bool, record: bool = False):
         pass
     rec = report.summary(result, task, indices, scenarios, stability_record(task, result.kp, result.kd), paper)
     report.write_gain_yaml(output, rec)
-    return result, rec, tuned_run, paper_run
+    return rec, tuned_run, paper_run
 
 
 def apply_gains(node: str, kp, kd, task, force: bool) -> str:
@@ -261,7 +266,8 @@ def _run(args) -> int:
     if not args.all:
         s = replace(settings, criterion=args.criterion)
         output = args.output or Path(f"tuned_{args.criterion}.yaml")
-        result, rec, _, _ = run_one(task, s, output, args.quiet)
+        result, = tune_criteria(task, [s], args.quiet)
+        rec, _, _ = write_result(task, s, result, output)
         _print_result(rec, output)
         if result.interrupted:
             print(f"omx_tuner: interrupted after generation {result.generation}: best so far written to {output}",
@@ -274,23 +280,29 @@ def _run(args) -> int:
                 print(f"omx_tuner: --apply: {err}", file=sys.stderr)
                 return 1
         return 0
-    # --all: the five criteria, then the table and the plots
+    # --all: the five criteria side by side, then the table and the plots
     out_dir = args.output_dir
     rows, runs, start = [], [], time.perf_counter()
-    for criterion in ga.CRITERIA:
-        s = replace(settings, criterion=criterion)
+    every = [replace(settings, criterion=criterion) for criterion in ga.CRITERIA]
+    results = tune_criteria(task, every, args.quiet)
+    interrupted = []
+    for s, result in zip(every, results):
+        criterion = s.criterion
         output = out_dir / f"tuned_{criterion}.yaml"
-        result, rec, tuned_run, paper_run = run_one(task, s, output, args.quiet, record=not args.no_plot)
+        rec, tuned_run, paper_run = write_result(task, s, result, output, record=not args.no_plot)
         _print_result(rec, output)
         if result.interrupted:
-            print(f"omx_tuner: interrupted in {criterion} after generation {result.generation}: best so far "
-                  f"written to {output}", file=sys.stderr)
-            return EXIT_INTERRUPTED
+            interrupted.append(f"{criterion} after generation {result.generation}")
+            continue
         if rec["paper_table3"]:
             rows.append({"criterion": criterion, "tuned": rec["indices"], "paper": rec["paper_table3"]["indices"]})
         if not args.no_plot and paper_run is not None:
             runs.append({"criterion": criterion, "q_tuned": tuned_run.q[0], "u_tuned": tuned_run.u[0],
                          "q_paper": paper_run.q[0], "u_paper": paper_run.u[0], "goal": task.goal, "t": tuned_run.t})
+    if interrupted:
+        print(f"omx_tuner: interrupted ({', '.join(interrupted)}): best so far written to {out_dir}",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
     wall = time.perf_counter() - start
     table = report.comparison_table(rows)
     print(table)

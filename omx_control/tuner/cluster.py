@@ -42,7 +42,7 @@ def _rollout_chunk(task: StepTask, engine: str, integrator: str, kp, kd, abort_i
 
 class ClusterEvaluator:
     """(kp (P, n), kd (P, n), record=False, abort_index=None, abort_above=None) -> Rollouts, like the local
-    evaluators, with the rollouts on the cluster at `address` (recorded runs, a handful of arms for the report,
+    evaluators (abort_index one criterion or one per arm, as FastRollout), with the rollouts on the cluster at `address` (recorded runs, a handful of arms for the report,
     run here)."""
 
     def __init__(self, task: StepTask, address: str, engine: str = "auto", integrator: str = "verlet"):
@@ -52,7 +52,7 @@ class ClusterEvaluator:
         self.client = connect(address)
         self.slots = max(1, sum(self.client.nthreads().values()))
 
-    def __call__(self, kp, kd, record: bool = False, abort_index: str | None = None, abort_above=None) -> Rollouts:
+    def __call__(self, kp, kd, record: bool = False, abort_index=None, abort_above=None) -> Rollouts:
         kp = np.atleast_2d(np.asarray(kp, dtype=float))
         kd = np.atleast_2d(np.asarray(kd, dtype=float))
         if record:
@@ -61,9 +61,11 @@ class ClusterEvaluator:
             return self._local(kp, kd, record=True)
         num = len(kp)
         above = None if abort_above is None else np.broadcast_to(np.asarray(abort_above, dtype=float), (num,))
+        watch = abort_index if abort_index is None or isinstance(abort_index, str) else list(abort_index)
         bounds = np.linspace(0, num, min(self.slots, num) + 1).round().astype(int)
         futures = [self.client.submit(_rollout_chunk, self.task, self.engine, self.integrator, kp[a:b], kd[a:b],
-                                      abort_index, None if above is None else above[a:b], pure=False)
+                                      watch if not isinstance(watch, list) else watch[a:b],
+                                      None if above is None else above[a:b], pure=False)
                    for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
         parts = self.client.gather(futures)
         return Rollouts({name: np.concatenate([p[name] for p in parts]) for name in parts[0]})

@@ -113,6 +113,7 @@ class CostFunction:
         self.rollouts = 0
         self.aborted = 0
         self.unstable = 0
+        self.part_counts = []
         self.check = None
         if settings.stability_constraint:
             from .constraints import SampledLoopCheck
@@ -125,26 +126,45 @@ class CostFunction:
             if hasattr(ev, "close"):
                 ev.close()
 
-    def evaluate(self, kp, kd, record=False, above=None):
+    def evaluate(self, kp, kd, record=False, above=None, criteria=None):
         """(cost (P,), per-scenario costs (S, P), per-scenario Rollouts list). `above`: cost threshold beyond
-        which a rollout may stop early (its cost is then a partial value, still above the threshold)."""
+        which a rollout may stop early (its cost is then a partial value, still above the threshold); `criteria`:
+        each arm's criterion (P,), default settings.criterion (arms of several GAs in one call: `tune_many`)."""
         from .cluster import ClusterEvaluator
         from .rollout import FastRollout
-        crit = CRITERIA[self.settings.criterion]
-        results = [ev(kp, kd, record=record, abort_index=crit, abort_above=above)
+        num = len(np.atleast_2d(kp))
+        crits = np.full(num, self.settings.criterion) if criteria is None else np.asarray(criteria)
+        watch = [CRITERIA[c] for c in crits]
+        results = [ev(kp, kd, record=record, abort_index=watch, abort_above=above)
                    if isinstance(ev, (FastRollout, ClusterEvaluator)) and above is not None
                    else ev(kp, kd, record=record)
                    for ev in self.evaluators]
-        self.rollouts += len(np.atleast_2d(kp)) * len(results)
-        per = np.array([cost_of(r.indices, self.settings.criterion, self.settings.rho) for r in results])
+        self.rollouts += num * len(results)
+        per = np.empty((len(results), num))
+        for criterion in np.unique(crits):
+            mine = crits == criterion
+            for i, r in enumerate(results):
+                per[i, mine] = cost_of(r.indices, str(criterion), self.settings.rho)[mine]
         self.last_scenarios = per
         return per.max(axis=0), per, results
 
     def __call__(self, gains, above=None):
-        """The GA's cost of gains (P, 2n): gain sets the controller's sample-rate check calls unstable (at the
-        step's poses, settings.stability_constraint) cost UNSTABLE·ρ without a rollout; the others their
-        rollout cost."""
-        gains = np.atleast_2d(gains)
+        """The GA's cost of gains (P, 2n) for settings.criterion (`costs`)."""
+        return self.costs([(self.settings.criterion, gains, above)])[0]
+
+    def costs(self, parts):
+        """Costs of several GAs' gain sets with one rollout call: parts [(criterion, gains (P_i, 2n), above_i or
+        None)] -> [cost (P_i,)]. Gain sets the controller's sample-rate check calls unstable (at the step's poses,
+        settings.stability_constraint) cost UNSTABLE·ρ without a rollout; the others their rollout cost.
+        `part_counts` keeps (rollouts, aborted, unstable) of each part of the last call."""
+        sizes = [len(np.atleast_2d(g)) for _, g, _ in parts]
+        gains = np.concatenate([np.atleast_2d(g) for _, g, _ in parts])
+        crits = np.repeat(np.array([c for c, _, _ in parts]), sizes)
+        part = np.repeat(np.arange(len(parts)), sizes)
+        above = None
+        if any(a is not None for _, _, a in parts):
+            above = np.concatenate([np.broadcast_to(np.inf if a is None else np.asarray(a, dtype=float), (size,))
+                                    for (_, _, a), size in zip(parts, sizes)])
         n = gains.shape[1] // 2
         cost = np.empty(len(gains))
         run = np.ones(len(gains), dtype=bool)
@@ -152,12 +172,19 @@ class CostFunction:
             radius = self.check.radius(gains[:, :n], gains[:, n:])
             run = radius < 1.0
             cost[~run] = UNSTABLE * radius[~run]
-            self.unstable += int(np.count_nonzero(~run))
+        aborted = np.zeros(len(gains), dtype=int)      # rollouts stopped early, per gain set (over the scenarios)
         if np.any(run):
-            above_run = None if above is None else np.broadcast_to(above, (len(gains),))[run]
-            cost[run], _, results = self.evaluate(gains[run, :n], gains[run, n:], above=above_run)
-            self.aborted += int(sum(np.count_nonzero(r.indices.get("aborted", False)) for r in results))
-        return cost
+            cost[run], _, results = self.evaluate(gains[run, :n], gains[run, n:],
+                                                  above=None if above is None else above[run], criteria=crits[run])
+            for r in results:
+                aborted[run] += np.asarray(r.indices.get("aborted", False), dtype=bool)
+        scenarios = len(self.evaluators)
+        self.part_counts = [(scenarios * int(np.count_nonzero(run[part == i])),
+                             int(aborted[part == i].sum()), int(np.count_nonzero(~run[part == i])))
+                            for i in range(len(parts))]
+        self.unstable += int(np.count_nonzero(~run))
+        self.aborted += int(aborted.sum())
+        return np.split(cost, np.cumsum(sizes)[:-1])
 
 
 @dataclass
@@ -187,6 +214,7 @@ class TuningResult:
     history: list = field(default_factory=list)     # best cost per generation
     aborted: int = 0                # rollouts stopped early (could not survive)
     unstable: int = 0               # gain sets refused by the sample-rate check (not rolled out)
+    side_by_side: int = 1           # GAs run in lockstep with this one (tune_many), elapsed_s is their whole run
 
 
 def _to_gains(x):
@@ -215,65 +243,142 @@ def tune(task: StepTask, settings: TuningSettings, progress=None, stop=None) -> 
     """Run the GA. `progress(GenerationReport)` after every generation; `stop()` -> True ends the run after the
     current generation (interrupted = True). KeyboardInterrupt during a generation also ends it with the best
     so far. Returns the best gains found."""
-    check_settings(settings)
-    from pymoo.core.problem import Problem
+    return tune_many(task, [settings], [progress], stop)[0]
 
-    cost_fn = CostFunction(task, settings)
-    n = 4
-    lo = np.log10([settings.bounds_kp[0]] * n + [settings.bounds_kd[0]] * n)
-    hi = np.log10([settings.bounds_kp[1]] * n + [settings.bounds_kd[1]] * n)
 
-    class _Problem(Problem):
-        def __init__(self):
-            super().__init__(n_var=2 * n, n_obj=1, xl=lo, xu=hi)
+SHARED_SETTINGS = ("population", "payloads", "integrator", "engine", "threads", "cluster", "stability_constraint",
+                   "stable_everywhere")
+"""What the GAs of one `tune_many` call share (their rollouts go to the same evaluators)."""
 
-        def _evaluate(self, x, out, *args, **kwargs):
-            out["F"] = cost_fn(_to_gains(np.clip(x, lo, hi)), above=state["above"])[:, None]
 
-    # Early abort, exact for the GA: survival keeps the best `population` of parents and offspring, so an
-    # offspring whose running cost (a lower bound: every integrand >= 0) passes the worst parent's cost can never
-    # survive — its rollout stops there and its cost is reported as that partial value. Gains and costs of the
-    # run are the same as without it (test_tuner.py), only faster.
-    state = {"above": None}
+class _Member:
+    """One GA of `tune_many`: its pymoo algorithm and problem, its counters and its best so far."""
 
-    algorithm = make_algorithm(settings, lo, hi)
-    algorithm.setup(_Problem(), termination=("n_gen", settings.generations), seed=int(settings.seed),
-                    verbose=False)
-    start = time.perf_counter()
-    best_x, best_f, done, history, interrupted = None, math.inf, 0, [], False
+    def __init__(self, settings: TuningSettings, cost_fn: CostFunction, progress):
+        from pymoo.core.problem import Problem
+        check_settings(settings)
+        self.settings, self.progress = settings, progress
+        n = 4
+        self.lo = np.log10([settings.bounds_kp[0]] * n + [settings.bounds_kd[0]] * n)
+        self.hi = np.log10([settings.bounds_kp[1]] * n + [settings.bounds_kd[1]] * n)
+        self.rolled = None              # (x, cost) of the batch rolled out for this GA's last ask
+        member = self
+
+        class _Problem(Problem):
+            def __init__(self):
+                super().__init__(n_var=2 * n, n_obj=1, xl=member.lo, xu=member.hi)
+
+            def _evaluate(self, x, out, *args, **kwargs):
+                if member.rolled is not None and np.array_equal(member.rolled[0], x):
+                    cost = member.rolled[1]
+                else:                   # pymoo asked for other points than the batch: roll them out alone
+                    cost = cost_fn.costs([(settings.criterion, member.gains(x), None)])[0]
+                    member.count(cost_fn.part_counts[0])
+                out["F"] = cost[:, None]
+
+        self.problem = _Problem()
+        self.algorithm = make_algorithm(settings, self.lo, self.hi)
+        self.algorithm.setup(self.problem, termination=("n_gen", settings.generations), seed=int(settings.seed),
+                             verbose=False)
+        self.best_x, self.best_f, self.done, self.history = None, math.inf, 0, []
+        self.rollouts = self.aborted = self.unstable = 0
+        self.interrupted = False
+
+    def gains(self, x):
+        return _to_gains(np.clip(x, self.lo, self.hi))
+
+    def count(self, counts):
+        self.rollouts += counts[0]
+        self.aborted += counts[1]
+        self.unstable += counts[2]
+
+    def threshold(self):
+        """Early abort, exact for the GA: survival keeps the best `population` of parents and offspring, so an
+        offspring whose running cost (a lower bound: every integrand >= 0) passes the worst parent's cost can
+        never survive — its rollout stops there and its cost is reported as that partial value. Gains and costs of
+        the run are the same as without it (test_tuner.py), only faster."""
+        s = self.settings
+        if s.algorithm == "ga" and s.early_abort and self.algorithm.pop is not None:
+            return float(np.max(self.algorithm.pop.get("F")[:, 0]))
+        return None
+
+    def told(self, start):
+        """After a generation: the best so far, its history and the progress line."""
+        self.done += 1
+        opt = self.algorithm.opt[0]
+        if opt.F[0] < self.best_f:
+            self.best_x, self.best_f = np.array(opt.X, dtype=float), float(opt.F[0])
+        self.history.append(self.best_f)
+        if self.progress is not None:
+            costs = self.algorithm.pop.get("F")[:, 0]
+            self.progress(GenerationReport(self.done, self.settings.generations, self.best_f,
+                                           float(np.median(costs)), time.perf_counter() - start, self.rollouts))
+
+    def result(self, elapsed, side_by_side):
+        n = 4
+        gains = self.gains(self.best_x)
+        return TuningResult(self.settings, gains[:n], gains[n:], self.best_f, self.done, self.rollouts, elapsed,
+                            self.interrupted, self.history, self.aborted, self.unstable, side_by_side)
+
+
+def tune_many(task: StepTask, settings: list, progress: list | None = None, stop=None) -> list:
+    """Several GAs on one task side by side (`omx_tuner --all`: the five criteria), in lockstep: each generation
+    every GA's offspring are rolled out in one call (`CostFunction.costs`: one sample-rate check, one kernel call
+    whose arms each watch their own GA's criterion for the early abort). Wider chunks and one call for the five
+    populations keep both cores busy; each GA's gains, costs and history are those of its own `tune` run (pymoo
+    draws from each algorithm's own seeded generator, a rollout does not depend on the other arms of its call;
+    test_tuner.py). settings: one TuningSettings per GA, equal in SHARED_SETTINGS; progress: a callback per GA (or
+    None); stop, KeyboardInterrupt: as `tune`, for every GA. Returns one TuningResult per GA, in order; elapsed
+    is the whole run's."""
+    if not settings:
+        raise ValueError("tune_many needs at least one TuningSettings")
+    for other in settings[1:]:
+        differ = [name for name in SHARED_SETTINGS if getattr(other, name) != getattr(settings[0], name)]
+        if differ:
+            raise ValueError(f"GAs tuned side by side must share {', '.join(differ)}")
+    for s in settings:
+        check_settings(s)
+    progress = list(progress) if progress is not None else [None] * len(settings)
+    cost_fn = CostFunction(task, settings[0])
     try:
-        best_x, best_f, done, history, interrupted = _generations(algorithm, settings, state, cost_fn, progress,
-                                                                  stop, start)
+        members = [_Member(s, cost_fn, p) for s, p in zip(settings, progress)]
+        start = time.perf_counter()
+        _lockstep(members, cost_fn, stop, start)
+        elapsed = time.perf_counter() - start
     finally:
         cost_fn.close()
-    if best_x is None:
+    if any(m.best_x is None for m in members):
         raise KeyboardInterrupt("interrupted before the first generation finished")
-    gains = _to_gains(np.clip(best_x, lo, hi))
-    return TuningResult(settings, gains[:n], gains[n:], best_f, done, cost_fn.rollouts,
-                        time.perf_counter() - start, interrupted, history, cost_fn.aborted,
-                        cost_fn.unstable)
+    return [m.result(elapsed, len(members)) for m in members]
 
 
-def _generations(algorithm, settings, state, cost_fn, progress, stop, start):
-    """The GA's generation loop: (best x, best cost, generations done, best-cost history, interrupted)."""
-    best_x, best_f, done, history, interrupted = None, math.inf, 0, [], False
+def _lockstep(members, cost_fn, stop, start):
+    """The generation loop of `tune_many`: pymoo's `Algorithm.next` (infill, evaluate, advance) for every GA, with
+    the evaluations of one generation in one `CostFunction.costs` call."""
     try:
-        while algorithm.has_next():
-            if settings.algorithm == "ga" and settings.early_abort and algorithm.pop is not None:
-                state["above"] = float(np.max(algorithm.pop.get("F")[:, 0]))
-            algorithm.next()
-            done += 1
-            opt = algorithm.opt[0]
-            if opt.F[0] < best_f:
-                best_x, best_f = np.array(opt.X, dtype=float), float(opt.F[0])
-            history.append(best_f)
-            if progress is not None:
-                costs = algorithm.pop.get("F")[:, 0]
-                progress(GenerationReport(done, settings.generations, best_f, float(np.median(costs)),
-                                          time.perf_counter() - start, cost_fn.rollouts))
-            if stop is not None and stop() and algorithm.has_next():
-                interrupted = True
-                break
+        while True:
+            live = [m for m in members if m.algorithm.has_next()]
+            if not live:
+                return
+            asked = [(m, m.threshold(), m.algorithm.infill()) for m in live]
+            batch = [(m, above, infills) for m, above, infills in asked if infills is not None]
+            costs = cost_fn.costs([(m.settings.criterion, m.gains(infills.get("X")), above)
+                                   for m, above, infills in batch]) if batch else []
+            for (m, _, infills), cost, counts in zip(batch, costs, cost_fn.part_counts):
+                m.rolled = (infills.get("X"), cost)
+                m.count(counts)
+            for m, _, infills in asked:
+                if infills is not None:
+                    m.algorithm.evaluator.eval(m.problem, infills, algorithm=m.algorithm)
+                    m.algorithm.advance(infills=infills)
+                else:
+                    m.algorithm.advance()
+                m.rolled = None
+                m.told(start)
+            if stop is not None and stop():
+                for m in members:
+                    m.interrupted = m.algorithm.has_next()
+                return
     except KeyboardInterrupt:
-        interrupted = True
-    return best_x, best_f, done, history, interrupted
+        for m in members:
+            m.interrupted = m.done < m.settings.generations

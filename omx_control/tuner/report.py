@@ -78,7 +78,7 @@ def summary(result, task, indices: dict, scenarios: dict, stability: dict, paper
                "evaluations": int(result.evaluations), "stopped_early": int(result.aborted),
                "refused_unstable": int(result.unstable), "stability_constraint": s.stability_constraint,
                "stable_everywhere": s.stable_everywhere,
-               "elapsed_s": round(result.elapsed_s, 3)},
+               "elapsed_s": round(result.elapsed_s, 3), "side_by_side": int(result.side_by_side)},
         "plant": {"robot": task.robot, "rate_hz": task.rate_hz, "duration_s": task.duration_s,
                   "step_rad": task.step_rad, "goal_rad": [float(v) for v in task.goal],
                   "torque_limit_nm": task.torque_limit_nm, "law": task.law, "motor_model": task.motor_model,
@@ -105,7 +105,9 @@ def write_gain_yaml(path, record: dict) -> None:
                                                           ("IAE", "ISE", "ITAE", "ITSE", "L", "ONI", "J0")),
         f"# GA: {ga['algorithm']}, population {ga['population']}, generations {ga['generations']}, seed {ga['seed']}, "
         f"bounds kp {ga['bounds_kp']} kd {ga['bounds_kd']}, {ga['evaluations']} rollouts "
-        f"({ga['stopped_early']} stopped early) in {ga['elapsed_s']} s, {ga['refused_unstable']} gain sets "
+        f"({ga['stopped_early']} stopped early) in {ga['elapsed_s']} s"
+        + (f" (with {ga['side_by_side'] - 1} other GAs side by side)" if ga.get("side_by_side", 1) > 1 else "")
+        + f", {ga['refused_unstable']} gain sets "
         "refused by the sample-rate check",
         f"# plant: robot {plant['robot']}, step {plant['step_rad']:.6g} rad -> goal "
         f"{np.round(plant['goal_rad'], 6).tolist()}"
@@ -135,7 +137,7 @@ def write_gain_yaml(path, record: dict) -> None:
     lines.append(f"# Use: omx_controller --ros-args --params-file {path.name}    (sidecar: {path.name}.json)")
     body = {NODE_KEY: {"ros__parameters": {
         "control_law": plant["law"],
-        "kp": [float(v) for v in record["kp"]],        # 7 significant digits (cli.run_one)
+        "kp": [float(v) for v in record["kp"]],        # 7 significant digits (cli.write_result)
         "kd": [float(v) for v in record["kd"]],
     }}}
     text = "\n".join(lines) + "\n" + yaml.safe_dump(body, default_flow_style=None, sort_keys=False)

@@ -169,7 +169,7 @@ ABORT_EVERY = 16
 @nb.njit(**_JIT)
 def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, law_code, torque_limit, kt, i_limit,
            lsb, pos_res, vel_res, quantize, lower, upper, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
-           mismatch, mass_c, com_c, inertia_c, out, rec_q, rec_dq, rec_u, record, abort_index, abort_above, delay,
+           mismatch, mass_c, com_c, inertia_c, out, rec_q, rec_dq, rec_u, record, abort_codes, abort_above, delay,
            tau_hold, dc, motor, saturate, nsub):
     """Rollouts of arms lo_arm..hi_arm-1 in one chunk of `width` lanes.
 
@@ -184,10 +184,11 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
     lockstep loop); before the first one arrives, tau_hold (n,) (the law's holding torque at q0) acts, as the
     command in force before the step.
 
-    Early abort (exact for the GA's elitist survival): with abort_index >= 0, an arm whose running integral of
-    index abort_index (a lower bound of its final value: every integrand is >= 0) exceeds abort_above[arm] stops;
-    its row gets the partial indices, J0 = 0 and column 7 = 1 (aborted). Aborted lanes are swapped to the end
-    and the lane loops shrink to the arms still running."""
+    Early abort (exact for the GA's elitist survival): an arm with abort_codes[arm] = c >= 0 whose running
+    integral of index c (a lower bound of its final value: every integrand is >= 0) exceeds abort_above[arm]
+    stops (arms of one call may watch different indices: `omx_tuner --all` rolls the five criteria's offspring
+    out together); its row gets the partial indices, J0 = 0 and column 7 = 1 (aborted). Aborted lanes are
+    swapped to the end and the lane loops shrink to the arms still running."""
     n = q0.shape[0]
     count = hi_arm - lo_arm
     if count <= 0:
@@ -233,13 +234,16 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
     for l in range(width):
         arm[l] = lo_arm + min(l, count - 1)
     sums = (s_iae, s_ise, s_itae, s_itse, s_l, s_lde)
+    watched = False
+    for s in range(lo_arm, hi_arm):
+        watched = watched or abort_codes[s] >= 0
     for k in range(steps + 1):
-        if abort_index >= 0 and k % ABORT_EVERY == 0 and 0 < k < steps:
-            running = sums[abort_index]
+        if watched and k % ABORT_EVERY == 0 and 0 < k < steps:
             l = 0
             while l < act:
                 s = int(arm[l])
-                if h * running[l] > abort_above[s]:
+                code = abort_codes[s]
+                if code >= 0 and h * sums[code][l] > abort_above[s]:
                     for c in range(6):
                         out[s, c] = h * sums[c][l]
                     out[s, 6] = 0.0
@@ -443,18 +447,18 @@ def _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, la
 def rollout_kernel(integrator, kp, kd, q0, qd, g_qd, h, steps, law_code, torque_limit, kt, i_limit, lsb, pos_res,
                    vel_res, quantize,
                    lower, upper, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, mismatch, mass_c, com_c,
-                   inertia_c, chunks, width, out, rec_q, rec_dq, rec_u, record, abort_index, abort_above, delay,
+                   inertia_c, chunks, width, out, rec_q, rec_dq, rec_u, record, abort_codes, abort_above, delay,
                    tau_hold, dc, motor, saturate, nsub):
     """All rollouts of a population (kp, kd (P, n)) split into `chunks` chunks of `width` lanes on numba's
     threads; indices into out (P, 8) (INDEX_NAMES, then the aborted flag), and with `record` θ and u into
-    rec_q, rec_u (P, N+1, n). abort_index/abort_above, delay/tau_hold, dc/motor/saturate, nsub: see `_chunk`."""
+    rec_q, rec_u (P, N+1, n). abort_codes/abort_above, delay/tau_hold, dc/motor/saturate, nsub: see `_chunk`."""
     num = kp.shape[0]
     for c in nb.prange(chunks):
         lo_arm = c * width
         hi_arm = min(num, lo_arm + width)
         _chunk(lo_arm, hi_arm, width, integrator, kp, kd, q0, qd, g_qd, h, steps, law_code, torque_limit, kt,
                i_limit, lsb, pos_res, vel_res, quantize, lower, upper, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity,
-               mismatch, mass_c, com_c, inertia_c, out, rec_q, rec_dq, rec_u, record, abort_index, abort_above,
+               mismatch, mass_c, com_c, inertia_c, out, rec_q, rec_dq, rec_u, record, abort_codes, abort_above,
                delay, tau_hold, dc, motor, saturate, nsub)
 
 
@@ -611,10 +615,10 @@ class FastRollout:
         self.tau_hold = np.ascontiguousarray([ideal_joint_torque(hold[i] / self.kt[i], self.kt[i], self.i_limit[i],
                                                                  self.lsb, bool(task.quantize)) for i in range(n)])
 
-    def __call__(self, kp, kd, record: bool = False, abort_index: str | None = None,
-                 abort_above=None) -> Rollouts:
-        """Rollouts of kp, kd (P, n). abort_index (an INDEX_NAMES criterion) and abort_above (P,): stop an arm
-        once its running index exceeds its threshold (indices["aborted"] = 1, partial values, J0 = 0)."""
+    def __call__(self, kp, kd, record: bool = False, abort_index=None, abort_above=None) -> Rollouts:
+        """Rollouts of kp, kd (P, n). abort_index (an INDEX_NAMES criterion, or one per arm, None for an arm that
+        runs to the end) and abort_above (P,): stop an arm once its running index exceeds its threshold
+        (indices["aborted"] = 1, partial values, J0 = 0)."""
         kp = np.ascontiguousarray(np.atleast_2d(np.asarray(kp, dtype=float)))
         kd = np.ascontiguousarray(np.atleast_2d(np.asarray(kd, dtype=float)))
         if kp.shape != kd.shape or kp.shape[1] != self.nominal.n:
@@ -630,16 +634,14 @@ class FastRollout:
         out = np.zeros((num, len(INDEX_NAMES) + 1))
         rec_shape = (num, steps + 1, n) if record else (0, 1, n)
         rec_q, rec_dq, rec_u = np.zeros(rec_shape), np.zeros(rec_shape), np.zeros(rec_shape)
-        if abort_index is None or record:
-            code, above = -1, np.full(num, np.inf)
-        else:
-            code = INDEX_NAMES.index(abort_index)
-            above = np.ascontiguousarray(np.broadcast_to(np.asarray(abort_above, dtype=float), (num,)))
+        codes, above = abort_codes(abort_index, num, record), np.full(num, np.inf)
+        if np.any(codes >= 0):
+            above = np.array(np.broadcast_to(np.asarray(abort_above, dtype=float), (num,)))     # own, writeable
         nb.set_num_threads(max(1, min(self.threads, chunks)))
         rollout_kernel(INTEGRATORS[self.integrator], kp, kd, self.q0, self.qd, self.g_qd, 1.0 / task.rate_hz,
                        steps, laws.SET_POINT_LAWS[task.law], self.torque_limit, self.kt, self.i_limit, self.lsb,
                        self.pos_res, self.vel_res, bool(task.quantize), self.lower, self.upper, *self._chain, bool(task.payload_kg),
-                       *self._nominal, chunks, width, out, rec_q, rec_dq, rec_u, bool(record), code, above,
+                       *self._nominal, chunks, width, out, rec_q, rec_dq, rec_u, bool(record), codes, above,
                        int(task.delay_periods), self.tau_hold, self.dc, self.motor, self.saturate,
                        int(task.substeps))
         indices = {name: out[:, j].copy() for j, name in enumerate(INDEX_NAMES)}
@@ -649,6 +651,21 @@ class FastRollout:
         if not record:
             return Rollouts(indices)
         return Rollouts(indices, task.times(), rec_q, rec_u, rec_dq)
+
+
+def abort_codes(abort_index, num: int, record: bool = False) -> np.ndarray:
+    """The kernel's abort_codes (num,) int64: the INDEX_NAMES column each arm's early abort watches, −1 for none.
+    abort_index: None (no arm stops early; also whenever the run is recorded), one criterion for every arm, or a
+    sequence of num criteria or None."""
+    if abort_index is None or record:
+        return np.full(num, -1, dtype=np.int64)
+    names = [abort_index] * num if isinstance(abort_index, str) else list(abort_index)
+    if len(names) != num:
+        raise ValueError(f"abort_index: {len(names)} criteria for {num} arms")
+    unknown = sorted({str(x) for x in names if x is not None and x not in INDEX_NAMES})
+    if unknown:
+        raise ValueError(f"abort_index {', '.join(unknown)}: not one of {', '.join(INDEX_NAMES)}")
+    return np.array([-1 if x is None else INDEX_NAMES.index(x) for x in names], dtype=np.int64)
 
 
 def plant_rollout(task: StepTask, kp, kd, substeps: int | None = None, record: bool = False) -> Rollouts:
@@ -668,7 +685,7 @@ def plant_rollout(task: StepTask, kp, kd, substeps: int | None = None, record: b
     plant = Plant(nominal, servos, rate_hz=task.rate_hz, substeps=substeps, q0=np.asarray(task.q0, float),
                   payload_kg=task.payload_kg)
     law = laws.get_law(task.law)
-    qd = np.broadcast_to(task.goal, (num, n))
+    qd = np.array(np.broadcast_to(task.goal, (num, n)))      # writeable: numba warns on read-only views
     zero = np.zeros((num, n))
     steps = task.steps
     qs, dqs, us = np.empty((steps + 1, num, n)), np.empty((steps + 1, num, n)), np.zeros((steps + 1, num, n))
