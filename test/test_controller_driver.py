@@ -5,6 +5,7 @@ independent of machine load); controller `omx_controller`. Times are the driver'
 """
 import math
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -44,9 +45,11 @@ def private_domain():
     return hold_domain()
 
 
-def driver_args(rate=RATE, *extra):
+def driver_args(rate=RATE, *extra, mode="lockstep"):
     # command_timeout 2 s: on a loaded machine a late answer must not let the lockstep driver
     # integrate on with the old command (that would be a slower, different loop)
+    if mode == "realtime":          # the shipped config (bus watchdog on), at `rate`
+        return ("--ros-args", "--params-file", REPO / "config" / "driver.yaml", "-p", f"rate:={rate}", *extra)
     return ("--ros-args", "-p", f"rate:={rate}", "-p", "mode:=lockstep", "-p", "motor_model:=ideal",
             "-p", "command_timeout:=2.0", *extra)
 
@@ -55,7 +58,8 @@ class Loop:
     """Driver + controller + a probe recording joint_states; goals and parameters from the probe."""
 
     def __init__(self, tmp_path, controller_args=(), rate=RATE, goal_first=None,
-                 record_references=True):
+                 record_references=True, mode="lockstep"):
+        self.mode = mode
         tmp_path.mkdir(parents=True, exist_ok=True)
         self.held = private_domain()
         self.domain = self.held.id
@@ -93,7 +97,7 @@ class Loop:
         time.sleep(0.5)  # discovery: nobody else may publish joint_states on this domain
         if node.count_publishers("joint_states"):
             pytest.fail(f"ROS domain {self.domain} already has a joint_states publisher")
-        self.driver = start(tmp_path, "driver", "omx_driver", *driver_args(rate), env=self.env)
+        self.driver = start(tmp_path, "driver", "omx_driver", *driver_args(rate, mode=self.mode), env=self.env)
         # the lockstep driver republishes its first state until answered: once the probe has it,
         # the probe records every later sample
         assert self.probe.wait_until(lambda: len(self.states) > 0, 60.0), self.driver.stderr
@@ -173,6 +177,42 @@ class Loop:
         self.run_for(seconds)
         _, q, dq = self.arrays(self.now() - 0.01)
         return q[-1], dq[-1]
+
+
+def test_gains_tuned_at_1khz_settle_the_step_on_the_realtime_driver(tmp_path):
+    """Issue 8 '--rate 1000': config/gains/tuned_ise_1khz.yaml (`omx_tuner --criterion ise --rate 1000 --delay 1`,
+    paper settings, seed 0) on the realtime driver at 1 kHz (config/driver.yaml) + omx_controller: the π/4 step is
+    within 1e-3 rad of θd 1 s after it starts (stamps: the driver's wall-clock sample times), the controller's
+    sample-rate check never calls the gains unstable at its nominal timing, and both nodes exit 0. `--delay 1`: the
+    controller measures its realtime commands one period late (they arrive ~0.5 ms after the sample; a servo acts
+    on a command when it arrives) and judges the gains with that delay — gains tuned with delay 0 (ρ 0.984 there)
+    are UNSTABLE for it (ρ 1.02–1.30 along the step) and it switches to its fallback set."""
+    lp = Loop(tmp_path, ("--params-file", GAINS / "tuned_ise_1khz.yaml"), rate=1000, mode="realtime")
+    try:
+        lp.goal(np.zeros(4))                     # the arm sagged with no current until the controller came
+        lp.run_for(1.5)
+        _, q, _ = lp.arrays(lp.now() - 0.01)
+        assert np.abs(q[-1]).max() < 1e-4, q[-1]   # at rest at q = 0: seed 000's start
+        t_goal = lp.now()
+        lp.goal(STEP)
+        lp.run_for(1.3)
+        t, q, _ = lp.arrays(t_goal)
+        logs = lp.controller.stderr
+    finally:
+        assert lp.close() == [0, 0]
+    moving = np.flatnonzero(np.abs(q).max(axis=1) > 1e-3)
+    assert len(moving), "the arm never moved"
+    t0 = t[moving[0] - 1]                        # the last sample at rest (the step starts within that period)
+    after = t >= t0 + 1.0
+    assert np.any(after) and t[after][0] - (t0 + 1.0) < 0.01, "no sample 1 s after the step"
+    error = np.abs(STEP - q[after][0]).max()
+    assert error <= 1e-3, error
+    # a verdict at 1 kHz with at most one period of delay (a host stall that makes the loop slower or later than
+    # that is the fallback's job, not a fault of the gains)
+    nominal = [m for m in re.finditer(r"UNSTABLE at (\d+) Hz(?: with commands ([\d.]+) periods? late)?", logs)
+               if float(m.group(1)) >= 990 and float(m.group(2) or 0) <= 1.0]
+    assert not nominal, logs[-2000:]
+    print(f"1 kHz tuned ISE on the realtime driver: error {error:.2e} rad 1 s after the step")
 
 
 @pytest.fixture(scope="module")
