@@ -315,21 +315,28 @@ def test_cli_bad_arguments_give_one_stderr_line_and_exit_2(argv):
     assert "Traceback" not in proc.stderr
 
 
-def test_cli_sigterm_writes_the_best_so_far_marked_interrupted_and_exits_130(tmp_path):
-    """Issue 8: Ctrl-C / SIGTERM → best so far written (marked interrupted, with its generation), exit 130."""
-    out = tmp_path / "itae.yaml"
-    proc = subprocess.Popen([str(BIN / "omx_tuner"), "--criterion", "itae", "--population", "16",
-                             "--generations", "100000", "--duration", "0.2", "--output", str(out)],
-                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+def _sigterm_after_progress(argv, lines):
+    """omx_tuner ARGV, SIGTERM once `lines` progress lines are out: (those lines, stdout, stderr); asserts exit
+    130."""
+    proc = subprocess.Popen([str(BIN / "omx_tuner"), *argv], stderr=subprocess.PIPE, stdout=subprocess.PIPE,
+                            text=True)
     try:
-        first = proc.stderr.readline()            # the first progress line: a generation is done
-        assert "gen" in first, first
+        first = [proc.stderr.readline() for _ in range(lines)]
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
+        out, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 130, err
+    return first, out, err
+
+
+def test_cli_sigterm_writes_the_best_so_far_marked_interrupted_and_exits_130(tmp_path):
+    """Issue 8: Ctrl-C / SIGTERM → best so far written (marked interrupted, with its generation), exit 130."""
+    out = tmp_path / "itae.yaml"
+    (first,), _, err = _sigterm_after_progress(["--criterion", "itae", "--population", "16", "--generations",
+                                                "100000", "--duration", "0.2", "--output", str(out)], 1)
+    assert "gen" in first, first
     assert "Traceback" not in err
     record = json.loads((tmp_path / "itae.yaml.json").read_text())
     assert record["interrupted"] is True and record["generation"] >= 1
@@ -340,18 +347,9 @@ def test_cli_sigterm_writes_the_best_so_far_marked_interrupted_and_exits_130(tmp
 def test_cli_all_sigterm_writes_every_criterions_best_so_far_and_exits_130(tmp_path):
     """Issue 8, --all (five GAs side by side): SIGTERM → each criterion's best so far written, marked interrupted
     at the generation reached, exit 130, no table."""
-    proc = subprocess.Popen([str(BIN / "omx_tuner"), "--all", "--population", "12", "--generations", "100000",
-                             "--duration", "0.2", "--output-dir", str(tmp_path), "--no-plot"],
-                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-    try:
-        lines = [proc.stderr.readline() for _ in range(5)]   # generation 1 of each of the five
-        assert all("gen   1/" in line for line in lines), lines
-        proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, err
+    lines, out, err = _sigterm_after_progress(["--all", "--population", "12", "--generations", "100000",
+                                                "--duration", "0.2", "--output-dir", str(tmp_path), "--no-plot"], 5)
+    assert all("gen   1/" in line for line in lines), lines     # generation 1 of each of the five
     assert "Traceback" not in err and "interrupted (iae after generation" in err
     assert "criterion gains" not in out                       # no Table IV-like table for an interrupted run
     for criterion in ga.CRITERIA:
