@@ -179,39 +179,53 @@ class Loop:
         return q[-1], dq[-1]
 
 
+VERDICT = re.compile(r"UNSTABLE at (\d+) Hz(?: with commands ([\d.]+) periods? late)?")
+
+
 def test_gains_tuned_at_1khz_settle_the_step_on_the_realtime_driver(tmp_path):
-    """Issue 8 '--rate 1000': config/gains/tuned_ise_1khz.yaml (`omx_tuner --criterion ise --rate 1000 --delay 1`,
-    paper settings, seed 0) on the realtime driver at 1 kHz (config/driver.yaml) + omx_controller: the π/4 step is
-    within 1e-3 rad of θd 1 s after it starts (stamps: the driver's wall-clock sample times), the controller's
-    sample-rate check never calls the gains unstable at its nominal timing, and both nodes exit 0. `--delay 1`: the
-    controller measures its realtime commands one period late (they arrive ~0.5 ms after the sample; a servo acts
-    on a command when it arrives) and judges the gains with that delay — gains tuned with delay 0 (ρ 0.984 there)
-    are UNSTABLE for it (ρ 1.02–1.30 along the step) and it switches to its fallback set."""
-    lp = Loop(tmp_path, ("--params-file", GAINS / "tuned_ise_1khz.yaml"), rate=1000, mode="realtime")
-    try:
-        lp.goal(np.zeros(4))                     # the arm sagged with no current until the controller came
-        lp.run_for(1.5)
-        _, q, _ = lp.arrays(lp.now() - 0.01)
-        assert np.abs(q[-1]).max() < 1e-4, q[-1]   # at rest at q = 0: seed 000's start
-        t_goal = lp.now()
-        lp.goal(STEP)
-        lp.run_for(1.3)
-        t, q, _ = lp.arrays(t_goal)
-        logs = lp.controller.stderr
-    finally:
-        assert lp.close() == [0, 0]
-    moving = np.flatnonzero(np.abs(q).max(axis=1) > 1e-3)
+    """Issue 8 '--rate 1000': config/gains/tuned_ise_1khz.yaml (`omx_tuner --criterion ise --rate 1000 --delay 1
+    --stable-everywhere`, paper settings, seed 0) on the realtime driver at 1 kHz (config/driver.yaml) +
+    omx_controller: the π/4 step from rest at q = 0 is within 1e-3 rad of θd 1 s after it starts (stamps: the
+    driver's wall-clock sample times), and the controller's sample-rate check never calls the gains unstable at the
+    loop's nominal timing (1 kHz, commands at most one period late), at whatever pose it checks.
+
+    `--delay 1`: the controller measures its realtime commands one period late (they arrive ~0.5 ms after the
+    sample; a servo acts on a command when it arrives) and judges the gains with that delay: gains tuned with
+    delay 0 (ρ 0.984 along the step) are UNSTABLE for it (ρ 1.02–1.30). `--stable-everywhere`: it checks the pose
+    the arm is at, which leaves the straight line of the step (joint 3 overshoots): a set checked only on that
+    line (ρ 0.997 there) was called unstable at [0.688, −0.788, −0.805, −0.785] (ρ 1.011). A host stall that makes
+    the controller measure commands 2 or more periods late, or a lower rate, rightly switches it to its fallback
+    gains, and that trial says nothing of these gains: it is run again (at most 3 trials)."""
+    for attempt in range(3):
+        lp = Loop(tmp_path / f"trial{attempt}", ("--params-file", GAINS / "tuned_ise_1khz.yaml"), rate=1000,
+                  mode="realtime")
+        try:
+            lp.goal(np.zeros(4))                 # the arm sagged with no current until the controller came
+            lp.run_for(1.5)
+            _, q, _ = lp.arrays(lp.now() - 0.01)
+            t_goal = lp.now()
+            lp.goal(STEP)
+            lp.run_for(1.3)
+            t, q_step, _ = lp.arrays(t_goal)
+            logs = lp.controller.stderr
+        finally:
+            assert lp.close() == [0, 0]
+        verdicts = [(float(m.group(1)), float(m.group(2) or 0)) for m in VERDICT.finditer(logs)]
+        nominal = [v for v in verdicts if v[0] >= 990 and v[1] <= 1.0]
+        assert not nominal, logs[-3000:]         # the gains themselves called unstable
+        if not verdicts:
+            break
+        print(f"trial {attempt}: the loop's timing degraded ({verdicts}): fallback gains, run again")
+    else:
+        pytest.fail("the loop's timing degraded in 3 trials: nothing measured of the tuned gains")
+    assert np.abs(q[-1]).max() < 1e-4, q[-1]     # at rest at q = 0 before the step: seed 000's start
+    moving = np.flatnonzero(np.abs(q_step).max(axis=1) > 1e-3)
     assert len(moving), "the arm never moved"
     t0 = t[moving[0] - 1]                        # the last sample at rest (the step starts within that period)
     after = t >= t0 + 1.0
     assert np.any(after) and t[after][0] - (t0 + 1.0) < 0.01, "no sample 1 s after the step"
-    error = np.abs(STEP - q[after][0]).max()
-    assert error <= 1e-3, error
-    # a verdict at 1 kHz with at most one period of delay (a host stall that makes the loop slower or later than
-    # that is the fallback's job, not a fault of the gains)
-    nominal = [m for m in re.finditer(r"UNSTABLE at (\d+) Hz(?: with commands ([\d.]+) periods? late)?", logs)
-               if float(m.group(1)) >= 990 and float(m.group(2) or 0) <= 1.0]
-    assert not nominal, logs[-2000:]
+    error = np.abs(STEP - q_step[after][0]).max()
+    assert error <= 1e-3, (error, logs[-3000:])
     print(f"1 kHz tuned ISE on the realtime driver: error {error:.2e} rad 1 s after the step")
 
 
