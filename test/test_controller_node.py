@@ -655,26 +655,37 @@ def test_start_up_answers_a_fresh_state_first_not_one_delivered_late(launch):
     passes over first states older than START_MAX_AGE_NS = 5 ms (`startup_skipped_states` in diagnostics, one log
     line) and answers a fresh one first: here 0.3 s of states stamped 300 ms ago, then fresh ones; no command
     answers an old one."""
-    proc = launch("omx_controller", "--ros-args", "-r", "__ns:=/fresh", "-p", "fallback_gains:=false")
-    probe = ControllerProbe("/fresh")
-    try:
-        assert wait_for_log(proc, "ready", 30.0), proc.stderr
-        assert probe.wait_for_subscribers(probe.states, timeout=20.0)
-        old = set()
-        for _ in range(30):                                   # 0.3 s, within START_WAIT_S of the first
-            old.add(probe.publish_state(np.zeros(4), stamp_ns=probe.now_ns() - 300_000_000))
-            probe.spin(0.01)
-        fresh = set()
-        assert probe.retry_until(lambda: fresh.add(probe.publish_state(np.zeros(4))),
-                                 lambda: len(probe.received["goal_current"]) > 0, 10.0, period=0.01), proc.stderr
-        answered = [stamp_of(m) for m in probe.received["goal_current"]]
-        assert answered[0] in fresh and not old.intersection(answered)
-        values = loop_values(probe, lambda v: int(v["startup_skipped_states"]) >= 1)
-        print(f"passed over {values['startup_skipped_states']} of the 30 old states at start-up")
-        assert wait_for_log(proc, "older one(s) passed over at start-up", 5.0), proc.stderr
-    finally:
-        probe.close()
-    assert proc.stop() == 0
+    for attempt in range(3):
+        proc = launch("omx_controller", "--ros-args", "-r", f"__ns:=/fresh{attempt}", "-p", "fallback_gains:=false")
+        probe = ControllerProbe(f"/fresh{attempt}")
+        try:
+            assert wait_for_log(proc, "ready", 30.0), proc.stderr
+            assert probe.wait_for_subscribers(probe.states, timeout=20.0)
+            old = set()
+            for _ in range(30):                               # 0.3 s, within START_WAIT_S of the first
+                old.add(probe.publish_state(np.zeros(4), stamp_ns=probe.now_ns() - 300_000_000))
+                probe.spin(0.01)
+            fresh = set()
+            assert probe.retry_until(lambda: fresh.add(probe.publish_state(np.zeros(4))),
+                                     lambda: len(probe.received["goal_current"]) > 0, 10.0, period=0.01), \
+                proc.stderr
+            answered = [stamp_of(m) for m in probe.received["goal_current"]]
+            assert answered[0] in fresh and not old.intersection(answered)
+            values = loop_values(probe, lambda v: int(v["answered_states"]) >= 1)
+            skipped = int(values["startup_skipped_states"])
+            if skipped:
+                assert wait_for_log(proc, "older one(s) passed over at start-up", 5.0), proc.stderr
+        finally:
+            probe.close()
+        assert proc.stop() == 0
+        # the best-effort states sent before the controller's reader had matched the probe's writer are lost (seen
+        # once in a full run: none of the 30 reached it): that run measured nothing, run it again
+        if skipped:
+            break
+        print(f"attempt {attempt}: none of the old states reached the controller, run again")
+    else:
+        pytest.fail("in 3 start-ups no old state reached the controller: nothing measured")
+    print(f"passed over {skipped} of the 30 old states at start-up")
 
 
 def test_start_up_with_only_late_states_answers_after_the_start_wait(launch):
