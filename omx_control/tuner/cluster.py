@@ -42,8 +42,8 @@ def _rollout_chunk(task: StepTask, engine: str, integrator: str, kp, kd, abort_i
 
 class ClusterEvaluator:
     """(kp (P, n), kd (P, n), record=False, abort_index=None, abort_above=None) -> Rollouts, like the local
-    evaluators (abort_index one criterion or one per arm, as FastRollout), with the rollouts on the cluster at `address` (recorded runs, a handful of arms for the report,
-    run here)."""
+    evaluators (abort_index one criterion or one per arm, as FastRollout), with the rollouts on the cluster at
+    `address` (recorded runs, a handful of arms for the report, run here)."""
 
     def __init__(self, task: StepTask, address: str, engine: str = "auto", integrator: str = "verlet"):
         self.task, self.integrator = task, integrator
