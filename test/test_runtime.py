@@ -75,6 +75,27 @@ def test_sigint_during_imports_and_rclpy_init_exits_0_without_traceback(launch, 
     assert code == 0, (code, proc.stderr)
 
 
+def test_startup_interrupt_raised_where_python_cannot_propagate_it_still_exits_0_quietly():
+    """The start-up cover's sys.unraisablehook: SIGINT landing in importlib's module-lock weakref callback raised
+    StartupInterrupt there, Python swallowed it ("Exception ignored in ... cb", a traceback; seen in CI) and the
+    process went on. A StartupInterrupt out of a weakref callback must end the process at once: exit 0, quiet; any
+    other exception there is still reported as Python does."""
+    code = ("import weakref, omx_control.ros as ros\n"
+            "class A: pass\n"
+            "def cb(ref): raise {exc}\n"
+            "a = A(); r = weakref.ref(a, cb); del a\n"
+            "print('went on')\n")
+    env = {"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"}
+    done = subprocess.run([sys.executable, "-c", code.format(exc="ros.StartupInterrupt('SIGINT')")], cwd=REPO,
+                          capture_output=True, text=True, timeout=60, env=env)
+    assert done.returncode == 0 and "went on" not in done.stdout, (done.stdout, done.stderr)
+    assert_clean(done.stderr)
+    other = subprocess.run([sys.executable, "-c", code.format(exc="ValueError('kept')")], cwd=REPO,
+                           capture_output=True, text=True, timeout=60, env=env)
+    assert other.returncode == 0 and "went on" in other.stdout
+    assert "Exception ignored" in other.stderr and "ValueError: kept" in other.stderr
+
+
 def test_bad_parameter_value_exits_2_with_exactly_one_stderr_line(launch):
     proc = start_sample(launch, "gain:=30.0")          # range is [0, 10]
     assert proc.wait(20) == 2

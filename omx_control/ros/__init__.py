@@ -6,7 +6,8 @@ Float64MultiArray CDR bytes). The nodes live in `omx_control.nodes` (controller,
 Importing this package installs the *start-up* SIGINT/SIGTERM handlers (cheap, no rclpy), so a
 Ctrl-C while a node module is still importing rclpy/numpy ends the process quietly:
 the handler raises `StartupInterrupt` (a KeyboardInterrupt subclass, so pytest and scripts stop as
-usual), and if nothing catches it a sys.excepthook wrapper exits with status 0, no traceback.
+usual), and if nothing catches it a sys.excepthook wrapper exits with status 0, no traceback (a sys.unraisablehook
+wrapper too, for one raised where Python cannot propagate it: a weakref callback during an import).
 `runtime.run_node` switches the handlers to "set a flag" while the node spins; the third signal
 after that ends the process at once with status 130 (for a callback that never returns).
 Every node module imports `omx_control.ros.runtime` (so this package) before rclpy to get that cover.
@@ -69,15 +70,31 @@ def _interrupted(exc) -> bool:
     return False
 
 
+def _exit_quietly() -> None:
+    try:
+        sys.stderr.flush()
+        sys.stdout.flush()
+    finally:
+        os._exit(0)
+
+
 def _quiet_excepthook(previous):  # noqa: ANN001, ANN202
     def hook(exc_type, exc, tb):  # noqa: ANN001
         if exc_type is not None and (issubclass(exc_type, StartupInterrupt) or _interrupted(exc)):
-            try:
-                sys.stderr.flush()
-                sys.stdout.flush()
-            finally:
-                os._exit(0)
+            _exit_quietly()
         previous(exc_type, exc, tb)
+    return hook
+
+
+def _quiet_unraisablehook(previous):  # noqa: ANN001, ANN202
+    """A signal that lands while Python runs a callback it cannot propagate from (a weakref callback, e.g.
+    importlib's module-lock cleanup `_get_module_lock.<locals>.cb`; a __del__) raises StartupInterrupt there, and
+    Python swallows it, printing "Exception ignored in ..." with a traceback (seen in CI): the interrupt is
+    honoured here the same way, exit 0, quiet."""
+    def hook(unraisable):  # noqa: ANN001
+        if _interrupted(unraisable.exc_value):
+            _exit_quietly()
+        previous(unraisable)
     return hook
 
 
@@ -89,10 +106,11 @@ def install_startup_handlers() -> None:
                 signal.signal(sig, _on_signal)
     except ValueError:      # not the main thread: leave the handlers alone
         return
-    if not getattr(sys.excepthook, "_omx_quiet", False):
-        hook = _quiet_excepthook(sys.excepthook)
-        hook._omx_quiet = True  # type: ignore[attr-defined]
-        sys.excepthook = hook
+    for name, wrap in (("excepthook", _quiet_excepthook), ("unraisablehook", _quiet_unraisablehook)):
+        if not getattr(getattr(sys, name), "_omx_quiet", False):
+            hook = wrap(getattr(sys, name))
+            hook._omx_quiet = True  # type: ignore[attr-defined]
+            setattr(sys, name, hook)
 
 
 install_startup_handlers()
