@@ -18,23 +18,26 @@ Stages, one progress line each on stderr:
 Every process runs on the caller's ROS_DOMAIN_ID when it is set, else on a free domain id held for the run
 (`omx_control.domains`: the loop is not disturbed by, and does not disturb, another ROS graph on this host);
 discovery is limited to localhost unless ROS_AUTOMATIC_DISCOVERY_RANGE is set. Exit status: 0; 1 when a stage fails (it says which and why, and stops
-the processes it started); 2 on bad arguments or an existing OUT/bag; 130 on Ctrl-C (processes stopped).
+the processes it started); 2 on bad arguments or an existing OUT/bag; 130 on Ctrl-C or SIGTERM (processes
+stopped).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from omx_control.cli.args import OneLineParser
+from omx_control.cli.args import OneLineParser, sigterm_as_ctrl_c
 
 PROGRAM = "omx_demo"
 STEP = (math.pi / 4, -math.pi / 4, -math.pi / 4, -math.pi / 4)   # rad, URDF angles (DESIGN §7)
@@ -49,6 +52,24 @@ class StageError(RuntimeError):
     def __init__(self, stage: str, message: str):
         super().__init__(message)
         self.stage = stage
+
+
+@contextlib.contextmanager
+def signals_held(raise_after: bool = True):
+    """SIGINT / SIGTERM within the block are held, then raised as KeyboardInterrupt at its end (`raise_after`;
+    else only swallowed). Around starting a child and recording it: a Ctrl-C inside Popen (fork, exec, reading
+    its error pipe) left an omx_goal running that no one knew of, so no one stopped it. Around the clean-up: a
+    second Ctrl-C does not cut the stopping of the processes short."""
+    held = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: held.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if held and raise_after:
+        raise KeyboardInterrupt
 
 
 class Child:
@@ -95,8 +116,9 @@ class Child:
 
 class SampleClock:
     """The lockstep driver's sample time (its `clock` topic, the stamps of its states) seen from this process: an
-    rclpy node of its own, spun by `wait_until` (the demo itself has no other ROS work). `step_s`: the stamp of the
-    first `reference` seen whose θd is the π/4 step (when the controller took the goal; None before)."""
+    rclpy node of its own, spun by `spin` and `wait_until` (the demo itself has no other ROS work). `step_s`: the
+    stamp of the first `reference` seen whose θd is the π/4 step (when the controller took the goal; None before:
+    the demo spins while omx_goal runs, so it is seen within a spin of the controller taking it)."""
 
     def __init__(self):
         import rclpy
@@ -126,13 +148,34 @@ class SampleClock:
             self.step_s = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
             self.node.destroy_subscription(self._reference)      # one is enough: no 4 kHz work from here on
 
+    def spin(self, duration: float = 0.05, until=None) -> bool:
+        """Take the waiting messages (clock, reference) for `duration` s of wall time, or until `until()` holds
+        (checked after each; returns whether it held). Ctrl-C / SIGTERM meanwhile are raised after the spin, not
+        inside rclpy: raised in take_message, a KeyboardInterrupt came out as pybind11's RuntimeError 'Unable to
+        convert call argument'."""
+        deadline = time.monotonic() + duration
+        with signals_held():
+            while (left := deadline - time.monotonic()) > 0:
+                self.executor.spin_once(timeout_sec=left)
+                if until is not None and until():
+                    return True
+        return False
+
     def wait_until(self, condition, timeout: float) -> bool:
+        """Spin until `condition(now_s)` holds (False after `timeout` s of wall time)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.05)
-            if self.now_s is not None and condition(self.now_s):
+            if self.spin(min(0.05, max(deadline - time.monotonic(), 0.0)),
+                         until=lambda: self.now_s is not None and condition(self.now_s)):
                 return True
         return False
+
+    def wait_after_step(self, seconds: float, timeout: float) -> bool:
+        """Spin until the sample clock is `seconds` past `step_s`. Not before the step's reference is seen: one
+        message is taken per spin, so a clock message can be taken before the reference of the step, and a window
+        counted from anything earlier than the step (the goal's sending: omx_goal's start-up can take over a second
+        of sample time) was cut short (a PTL bag ended 0.92 s after its step, CI)."""
+        return self.wait_until(lambda now: self.step_s is not None and now >= self.step_s + seconds, timeout)
 
     def close(self):
         self.executor.shutdown()
@@ -158,17 +201,31 @@ def _progress(stage: str, text: str, started: float) -> None:
     print(f"{PROGRAM}: [{time.monotonic() - started:6.1f} s] {stage}: {text}", file=sys.stderr, flush=True)
 
 
-def _run(module: str, args, env: dict, stage: str, timeout: float) -> str:
-    """Run `python -m module args` to completion; its stdout, or StageError with its last stderr line."""
-    try:
-        done = subprocess.run([sys.executable, "-m", module, *map(str, args)], capture_output=True, text=True,
-                              env=env, timeout=timeout)
-    except subprocess.TimeoutExpired:
-        raise StageError(stage, f"{module} did not finish within {timeout:g} s") from None
-    if done.returncode != 0:
-        last = [line for line in done.stderr.splitlines() if line.strip()][-1:] or ["(no output)"]
-        raise StageError(stage, f"{module} exited with {done.returncode}: {last[0]}")
-    return done.stdout
+def _run(module: str, args, env: dict, stage: str, timeout: float, meanwhile=None) -> str:
+    """Run `python -m module args` to completion, calling `meanwhile()` (if given; it should return within ~50 ms)
+    while it runs; its stdout, or StageError with its last stderr line."""
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        proc = None
+        try:
+            with signals_held():
+                proc = subprocess.Popen([sys.executable, "-m", module, *map(str, args)], stdout=out, stderr=err,
+                                        stdin=subprocess.DEVNULL, text=True, env=env)
+            deadline = time.monotonic() + timeout
+            while proc.poll() is None:
+                if time.monotonic() >= deadline:
+                    raise StageError(stage, f"{module} did not finish within {timeout:g} s")
+                meanwhile() if meanwhile is not None else time.sleep(0.05)
+        finally:
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        out.seek(0)
+        err.seek(0)
+        stdout, stderr = out.read(), err.read()
+    if proc.returncode != 0:
+        last = [line for line in stderr.splitlines() if line.strip()][-1:] or ["(no output)"]
+        raise StageError(stage, f"{module} exited with {proc.returncode}: {last[0]}")
+    return stdout
 
 
 def tune(args, out: Path, env: dict, started: float) -> tuple[Path, dict | None]:
@@ -194,18 +251,20 @@ def run_loop(gains: Path, out: Path, env: dict, started: float) -> Path:
     """Stages 2-4: driver + controller + recorder, the step, 2 s recorded, everything stopped cleanly."""
     bag, logs = out / "bag", out / "logs"
     children: list = []
+
+    def start(name: str, module: str, args) -> Child:
+        with signals_held():                 # started and known, or neither
+            child = Child(name, module, args, logs, env)
+            children.append(child)
+        return child
+
     try:
         _progress("start", "omx_driver (lockstep 4 kHz), omx_controller, omx_recorder", started)
-        driver = Child("driver", "omx_sim_driver.node", ["--ros-args", "-p", "rate:=4000", "-p", "mode:=lockstep",
-                                                         "-p", "motor_model:=ideal", "-p", "command_timeout:=2.0"],
-                       logs, env)
-        children.append(driver)
-        recorder = Child("recorder", "omx_control.bags.recorder",
-                         ["-o", bag, "--topics", "joint_states", "reference", "goal"], logs, env)
-        children.append(recorder)
-        controller = Child("controller", "omx_control.nodes.controller", ["--ros-args", "--params-file", gains],
-                           logs, env)
-        children.append(controller)
+        driver = start("driver", "omx_sim_driver.node", ["--ros-args", "-p", "rate:=4000", "-p", "mode:=lockstep",
+                                                         "-p", "motor_model:=ideal", "-p", "command_timeout:=2.0"])
+        recorder = start("recorder", "omx_control.bags.recorder",
+                         ["-o", bag, "--topics", "joint_states", "reference", "goal"])
+        controller = start("controller", "omx_control.nodes.controller", ["--ros-args", "--params-file", gains])
         controller.wait_for("ready", 120.0, "start")
         # the recorder subscribes to a topic once it has a publisher (`goal` gets one with omx_goal, latched);
         # the step waits until the states and references are reaching the bag, not just subscribed
@@ -217,26 +276,27 @@ def run_loop(gains: Path, out: Path, env: dict, started: float) -> Path:
         children.append(clock)
         if not clock.wait_until(lambda now: True, 60.0):
             raise StageError("start", "no sample clock from the driver (its `clock` topic) within 60 s")
-        t_sent = clock.now_s
         _progress("step", "omx_goal joint " + " ".join(f"{x:.4f}" for x in STEP) + " (seed 000's π/4 step)",
                   started)
         _run("omx_control.nodes.goal", ["joint", *(f"{x:.17g}" for x in STEP), "--wait", "--tolerance", "1e-3",
-                                        "--timeout", "120"], env, "step", timeout=180.0)
+                                        "--timeout", "120"], env, "step", timeout=180.0, meanwhile=clock.spin)
         # --wait returns once settled; record on until 2 s of sample time (the lockstep driver's clock: it runs
         # as fast as the loop answers, faster or slower than the wall clock) after the controller took the goal
-        # (omx_goal's start-up can take a second of sample time: counted from sending, a slow set's window was cut)
-        if not clock.wait_until(lambda now: now >= (clock.step_s if clock.step_s is not None else t_sent)
-                                + RECORD_AFTER_STEP_S, 300.0):
-            raise StageError("step", f"the sample clock stopped at {clock.now_s:.3f} s (driver log: {driver.tail()})")
+        if not clock.wait_after_step(RECORD_AFTER_STEP_S, 300.0):
+            seen = "no reference with the step seen" if clock.step_s is None else f"step at {clock.step_s:.3f} s"
+            raise StageError("step", f"the sample clock stopped at {clock.now_s:.3f} s, {seen} (driver log: "
+                             f"{driver.tail()})")
         _progress("step", f"settled within 1e-3 rad; recorded until {RECORD_AFTER_STEP_S:g} s of sample time after "
                   "the goal", started)
     except BaseException:
-        for child in reversed(children):
-            child.close() if isinstance(child, SampleClock) else child.stop()
+        with signals_held(raise_after=False):
+            for child in reversed(children):
+                child.close() if isinstance(child, SampleClock) else child.stop()
         raise
     clock.close()
     _progress("stop", "SIGINT to recorder, controller, driver", started)
-    codes = {child.name: child.stop() for child in (recorder, controller, driver)}
+    with signals_held():                     # a Ctrl-C here is answered once all three are stopped
+        codes = {child.name: child.stop() for child in (recorder, controller, driver)}
     bad = {name: code for name, code in codes.items() if code != 0}
     if bad:
         raise StageError("stop", "exit status " + ", ".join(f"{n} {c}" for n, c in bad.items())
@@ -321,11 +381,12 @@ def main(argv=None) -> int:
     started = time.monotonic()
     stage = "tune"
     try:
-        gains, predicted = tune(args, args.out, env, started)
-        stage = "start"
-        bag = run_loop(gains, args.out, env, started)
-        stage = "analyse"
-        print(analyse(bag, predicted, args.criterion, args.out, started), flush=True)
+        with sigterm_as_ctrl_c():
+            gains, predicted = tune(args, args.out, env, started)
+            stage = "start"
+            bag = run_loop(gains, args.out, env, started)
+            stage = "analyse"
+            print(analyse(bag, predicted, args.criterion, args.out, started), flush=True)
     except StageError as exc:
         print(f"{PROGRAM}: stage {exc.stage} failed: {exc}", file=sys.stderr, flush=True)
         return 1

@@ -1,7 +1,7 @@
 """`omx_study NAME`: reproduce a seed paper's experiment with one command (DESIGN §8).
 
 Each study prints a table, writes its plots and data under --output-dir, and exits 1 when its own check fails
-(2 on bad arguments, 130 on Ctrl-C). Studies in JSON_STUDIES also take --json: the results (the numbers of the
+(2 on bad arguments, 130 on Ctrl-C or SIGTERM). Studies in JSON_STUDIES also take --json: the results (the numbers of the
 table, keyed by row and column) and the checks as one JSON object on stdout instead of the text report.
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from .args import OneLineParser
+from .args import OneLineParser, sigterm_as_ctrl_c
 
 
 def _dynamics(args):
@@ -128,7 +128,8 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)   # exits 2 with one usage line on bad arguments
     try:
-        result = STUDIES[args.study][0](args)
+        with sigterm_as_ctrl_c():      # closed_loop's processes are stopped either way
+            result = STUDIES[args.study][0](args)
     except KeyboardInterrupt:
         print("omx_study: interrupted", file=sys.stderr)
         return 130

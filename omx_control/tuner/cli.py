@@ -11,13 +11,14 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import signal
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+
+from ..cli.args import sigterm_as_ctrl_c
 
 EXIT_USAGE, EXIT_INTERRUPTED = 2, 130
 
@@ -124,10 +125,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _interrupt(signum, frame):   # SIGTERM behaves like Ctrl-C: the GA stops with the best so far
-    raise KeyboardInterrupt
-
-
 def _progress(label, quiet):
     def show(g):
         if quiet:
@@ -214,9 +211,9 @@ def main(argv=None) -> int:
     except UsageError as err:
         print(f"omx_tuner: error: {err}", file=sys.stderr)
         return EXIT_USAGE
-    previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        return _run(args)
+        with sigterm_as_ctrl_c():      # SIGTERM behaves like Ctrl-C: the GA stops with the best so far
+            return _run(args)
     except UsageError as err:
         print(f"omx_tuner: error: {err}", file=sys.stderr)
         return EXIT_USAGE
@@ -226,8 +223,6 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("omx_tuner: interrupted before a result was written", file=sys.stderr)
         return EXIT_INTERRUPTED
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def _run(args) -> int:
