@@ -17,9 +17,9 @@ Stages, one progress line each on stderr:
 
 Every process runs on the caller's ROS_DOMAIN_ID when it is set, else on a free domain id held for the run
 (`omx_control.domains`: the loop is not disturbed by, and does not disturb, another ROS graph on this host);
-discovery is limited to localhost unless ROS_AUTOMATIC_DISCOVERY_RANGE is set. Exit status: 0; 1 when a stage fails (it says which and why, and stops
-the processes it started); 2 on bad arguments or an existing OUT/bag; 130 on Ctrl-C or SIGTERM (processes
-stopped).
+discovery is limited to localhost unless ROS_AUTOMATIC_DISCOVERY_RANGE is set. Exit status: 0; 1 when a stage
+fails (it says which and why, and stops the processes it started); 2 on bad arguments or an existing OUT/bag; 130
+on Ctrl-C or SIGTERM (processes stopped).
 """
 from __future__ import annotations
 
@@ -174,7 +174,7 @@ class SampleClock:
         """Spin until the sample clock is `seconds` past `step_s`. Not before the step's reference is seen: one
         message is taken per spin, so a clock message can be taken before the reference of the step, and a window
         counted from anything earlier than the step (the goal's sending: omx_goal's start-up can take over a second
-        of sample time) was cut short (a PTL bag ended 0.92 s after its step, CI)."""
+        of sample time) was cut short (a PTL bag ended 0.87 s after its step in CI, 0.92 s here)."""
         return self.wait_until(lambda now: self.step_s is not None and now >= self.step_s + seconds, timeout)
 
     def close(self):

@@ -73,8 +73,8 @@ def _stamp(seconds):
 def test_recording_after_the_step_counts_from_the_step_not_from_a_clock_message_taken_before_it():
     """Stage 3 records 2 s of sample time after the controller took the goal. The first message taken after
     omx_goal returns can be a `clock` one, 0.9 s past the step (PTL settles at 0.8 s): counted from the goal's
-    sending (1.3 s of omx_goal start-up before the step), a CI bag ended 0.92 s after its step. The wait must end at
-    step + 2 s (3.26 + 2), not on that first clock message."""
+    sending (here 1.3 s of omx_goal start-up before the step), a CI bag ended 0.87 s after its step. The wait
+    must end at step + 2 s (3.26 + 2), not on that first clock message."""
     def script(clock):
         def tick(now):
             return lambda: clock._on_clock(type("Clock", (), {"clock": _stamp(now)})())

@@ -1,8 +1,9 @@
 """`omx_study NAME`: reproduce a seed paper's experiment with one command (DESIGN §8).
 
 Each study prints a table, writes its plots and data under --output-dir, and exits 1 when its own check fails
-(2 on bad arguments, 130 on Ctrl-C or SIGTERM). Studies in JSON_STUDIES also take --json: the results (the numbers of the
-table, keyed by row and column) and the checks as one JSON object on stdout instead of the text report.
+(2 on bad arguments, 130 on Ctrl-C or SIGTERM). Studies in JSON_STUDIES also take --json: the results (the
+numbers of the table, keyed by row and column) and the checks as one JSON object on stdout instead of the text
+report.
 """
 from __future__ import annotations
 
