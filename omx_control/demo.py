@@ -24,20 +24,18 @@ on Ctrl-C or SIGTERM (processes stopped).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
 import os
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from omx_control.cli.args import OneLineParser, sigterm_as_ctrl_c
+from omx_control.cli.args import OneLineParser, sigterm_as_ctrl_c, signals_held
 
 PROGRAM = "omx_demo"
 STEP = (math.pi / 4, -math.pi / 4, -math.pi / 4, -math.pi / 4)   # rad, URDF angles (DESIGN §7)
@@ -52,24 +50,6 @@ class StageError(RuntimeError):
     def __init__(self, stage: str, message: str):
         super().__init__(message)
         self.stage = stage
-
-
-@contextlib.contextmanager
-def signals_held(raise_after: bool = True):
-    """SIGINT / SIGTERM within the block are held, then raised as KeyboardInterrupt at its end (`raise_after`;
-    else only swallowed). Around starting a child and recording it: a Ctrl-C inside Popen (fork, exec, reading
-    its error pipe) left an omx_goal running that no one knew of, so no one stopped it. Around the clean-up: a
-    second Ctrl-C does not cut the stopping of the processes short."""
-    held = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: held.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    if held and raise_after:
-        raise KeyboardInterrupt
 
 
 class Child:
@@ -152,7 +132,7 @@ class SampleClock:
         """Take the waiting messages (clock, reference) for `duration` s of wall time, or until `until()` holds
         (checked after each; returns whether it held). Ctrl-C / SIGTERM meanwhile are raised after the spin, not
         inside rclpy: raised in take_message, a KeyboardInterrupt came out as pybind11's RuntimeError 'Unable to
-        convert call argument'."""
+        convert call argument' (cli.args.signals_held)."""
         deadline = time.monotonic() + duration
         with signals_held():
             while (left := deadline - time.monotonic()) > 0:
@@ -201,31 +181,25 @@ def _progress(stage: str, text: str, started: float) -> None:
     print(f"{PROGRAM}: [{time.monotonic() - started:6.1f} s] {stage}: {text}", file=sys.stderr, flush=True)
 
 
-def _run(module: str, args, env: dict, stage: str, timeout: float, meanwhile=None) -> str:
-    """Run `python -m module args` to completion, calling `meanwhile()` (if given; it should return within ~50 ms)
-    while it runs; its stdout, or StageError with its last stderr line."""
-    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
-        proc = None
-        try:
-            with signals_held():
-                proc = subprocess.Popen([sys.executable, "-m", module, *map(str, args)], stdout=out, stderr=err,
-                                        stdin=subprocess.DEVNULL, text=True, env=env)
-            deadline = time.monotonic() + timeout
-            while proc.poll() is None:
-                if time.monotonic() >= deadline:
-                    raise StageError(stage, f"{module} did not finish within {timeout:g} s")
-                meanwhile() if meanwhile is not None else time.sleep(0.05)
-        finally:
-            if proc is not None and proc.poll() is None:
-                proc.kill()
-                proc.wait()
-        out.seek(0)
-        err.seek(0)
-        stdout, stderr = out.read(), err.read()
-    if proc.returncode != 0:
-        last = [line for line in stderr.splitlines() if line.strip()][-1:] or ["(no output)"]
-        raise StageError(stage, f"{module} exited with {proc.returncode}: {last[0]}")
-    return stdout
+def _run(name: str, module: str, args, logs: Path, env: dict, stage: str, timeout: float, meanwhile=None) -> None:
+    """Run `python -m module args` to completion as a Child (its output in logs/NAME.*.log), calling `meanwhile()`
+    (if given; it should return within ~50 ms) while it runs; StageError with its last line if it fails. Stopped
+    like every child (SIGINT, then SIGKILL) on a timeout or an interrupt."""
+    child = None
+    try:
+        with signals_held():                 # started and known, or neither (a held Ctrl-C is raised in here)
+            child = Child(name, module, args, logs, env)
+        deadline = time.monotonic() + timeout
+        while child.proc.poll() is None:
+            if time.monotonic() >= deadline:
+                raise StageError(stage, f"{module} did not finish within {timeout:g} s")
+            meanwhile() if meanwhile is not None else time.sleep(0.05)
+    finally:
+        if child is not None:
+            with signals_held(raise_after=False):
+                code = child.stop()
+    if code != 0:
+        raise StageError(stage, f"{module} exited with {code}: {child.tail(1)}")
 
 
 def tune(args, out: Path, env: dict, started: float) -> tuple[Path, dict | None]:
@@ -239,9 +213,9 @@ def tune(args, out: Path, env: dict, started: float) -> tuple[Path, dict | None]
     path = out / f"tuned_{args.criterion}.yaml"
     _progress("tune", f"omx_tuner --criterion {args.criterion} --population {args.population} --generations "
               f"{args.generations} (seed 000's GA; ~15 s at the paper's settings here)", started)
-    _run("omx_control.tuner.cli", ["--criterion", args.criterion, "--population", args.population,
-                                   "--generations", args.generations, "--output", path, "--no-plot", "--quiet"],
-         env, "tune", timeout=1800.0)
+    _run("tuner", "omx_control.tuner.cli", ["--criterion", args.criterion, "--population", args.population,
+                                            "--generations", args.generations, "--output", path, "--no-plot",
+                                            "--quiet"], out / "logs", env, "tune", timeout=1800.0)
     predicted = json.loads(Path(f"{path}.json").read_text())["indices"]
     _progress("tune", f"wrote {path} (predicted ISE {predicted['ISE']:.5f})", started)
     return path, predicted
@@ -278,8 +252,9 @@ def run_loop(gains: Path, out: Path, env: dict, started: float) -> Path:
             raise StageError("start", "no sample clock from the driver (its `clock` topic) within 60 s")
         _progress("step", "omx_goal joint " + " ".join(f"{x:.4f}" for x in STEP) + " (seed 000's π/4 step)",
                   started)
-        _run("omx_control.nodes.goal", ["joint", *(f"{x:.17g}" for x in STEP), "--wait", "--tolerance", "1e-3",
-                                        "--timeout", "120"], env, "step", timeout=180.0, meanwhile=clock.spin)
+        _run("goal", "omx_control.nodes.goal", ["joint", *(f"{x:.17g}" for x in STEP), "--wait", "--tolerance",
+                                                "1e-3", "--timeout", "120"], logs, env, "step", timeout=180.0,
+             meanwhile=clock.spin)
         # --wait returns once settled; record on until 2 s of sample time (the lockstep driver's clock: it runs
         # as fast as the loop answers, faster or slower than the wall clock) after the controller took the goal
         if not clock.wait_after_step(RECORD_AFTER_STEP_S, 300.0):
