@@ -1,7 +1,7 @@
 """The realtime loop under stress, repeated (issue 11): malformed floods and start-ups, idle and busy.
 
     .venv/bin/python bench/bench_loop_stress.py [--trials 5] [--startups 30] [--loads idle busy]
-                                                [--scheduling normal fifo]
+                                                [--scheduling normal default-slice fifo]
 
 The loop as a user starts it (test/helpers/loop_harness.py): `omx_driver --params-file config/driver.yaml`
 (realtime 1 kHz), 0.5 s later `omx_controller --params-file config/controller.yaml`; "busy" = one CPU-bound
@@ -63,9 +63,12 @@ def window(loop, flood, target):
 
 
 def node_args(scheduling):
-    """RealtimeLoop's extra node arguments: none (config/*.yaml: normal scheduling), or the fifo priorities."""
+    """RealtimeLoop's extra node arguments: none (config/*.yaml: normal scheduling, time_slice 0.5 ms), the
+    kernel's default slice (time_slice 0), or the fifo priorities."""
     if scheduling == "normal":
         return {}
+    if scheduling == "default-slice":
+        return {"driver_args": ("-p", "time_slice:=0.0"), "controller_args": ("-p", "time_slice:=0.0")}
     return {"driver_args": ("-p", "realtime_priority:=40"), "controller_args": ("-p", "realtime_priority:=30")}
 
 
@@ -131,9 +134,10 @@ def main():
     parser.add_argument("--trials", type=int, default=5, help="flood windows per load (default 5)")
     parser.add_argument("--startups", type=int, default=30, help="start-ups per load (default 30; 0: none)")
     parser.add_argument("--loads", nargs="+", default=["idle", "busy"], choices=["idle", "busy"])
-    parser.add_argument("--scheduling", nargs="+", default=["normal"], choices=["normal", "fifo"],
-                        help="normal: config/*.yaml as shipped (realtime_priority 0); fifo: SCHED_FIFO, driver "
-                             "realtime_priority 40, controller 30; both: compared in one run (default normal)")
+    parser.add_argument("--scheduling", nargs="+", default=["normal"], choices=["normal", "default-slice", "fifo"],
+                        help="normal: config/*.yaml as shipped (realtime_priority 0, time_slice 0.5 ms); "
+                             "default-slice: time_slice 0 (the kernel's slice); fifo: SCHED_FIFO, driver "
+                             "realtime_priority 40, controller 30; several: compared in one run (default normal)")
     args = parser.parse_args()
     workdir = Path(tempfile.mkdtemp(prefix="bench_loop_stress_"))
     print(f"bench_loop_stress: realtime driver 1 kHz + controller (config/*.yaml); logs in {workdir}")

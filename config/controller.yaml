@@ -34,5 +34,9 @@ pdgc_controller:
                                   # against 88-91 % at normal scheduling (bench_loop_stress --scheduling normal fifo);
                                   # not the default: the two nodes then hold ~1.4 of this machine's 2 cores ahead of
                                   # every other process (an outside subscriber saw states 70-340 ms late)
+    time_slice: 0.0005            # s, at normal scheduling: the time slice asked of Linux's fair scheduler for
+                                  # the node's threads (>= 6.12, EEVDF, no privilege needed): woken by a state, the
+                                  # node preempts a CPU-bound process instead of waiting out its 1.5-3 ms slice;
+                                  # longer than the node's work per state; 0 = the kernel's default
     fallback_gains: true          # gains unstable at the measured answered rate -> gains stable there
                                   # (omx_control.stability.fallback_gains) until the rate is back; false: warn only

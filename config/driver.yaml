@@ -26,4 +26,7 @@ omx_driver:
     servo_config: xm430_w350          # config/servos/<name>.yaml, or a path
     diagnostics_rate: 2.0             # Hz
     realtime_priority: 0              # realtime: SCHED_FIFO priority of the period thread, 0 = normal
+    time_slice: 0.0005                # s, realtime at normal scheduling: the time slice asked of Linux's fair
+                                      # scheduler (>= 6.12, EEVDF): longer than spin_wait + a tick's publish,
+                                      # shorter than a CPU-bound process's; 0 = the kernel's default
     spin_wait: 0.0002                 # s, realtime: busy-wait before each sample time (tick within ~5 µs)

@@ -124,7 +124,7 @@ class DriverNode(Node):
             return
         gc.collect()
         gc.freeze()                      # start-up objects out of the collector's way: shorter GIL pauses
-        self.priority_status = runtime.set_realtime_priority(self.realtime_priority)
+        self.priority_status = runtime.set_scheduling(self.realtime_priority, self.time_slice)
         self.core.start_ns = self.get_clock().now().nanoseconds   # sample k at ROS (wall) time start + k T
         self.scheduler = PeriodScheduler(self.core.period_ns, time.monotonic_ns())
         self.publish_state()
@@ -200,6 +200,12 @@ class DriverNode(Node):
         self.realtime_priority = declare(self, "realtime_priority", 0, "realtime mode: SCHED_FIFO priority of "
                                          "the driver's threads (1-99, needs CAP_SYS_NICE), 0 = normal scheduling",
                                          int_range=(0, 99), read_only=True)
+        self.time_slice = declare(self, "time_slice", runtime.TIME_SLICE_S,
+                                  "at normal scheduling: the time slice asked of the fair scheduler for the "
+                                  "node's threads once it is ready, s (Linux >= 6.12, clamped to 0.1-100 ms: a "
+                                  "node that wakes with a shorter slice preempts a CPU-bound process), 0 = the "
+                                  "kernel's default",
+                                  float_range=(0.0, 0.1), read_only=True)
         self.spin_wait = declare(self, "spin_wait", 0.0002, "realtime: busy-wait this long before each sample "
                                  "time instead of sleeping through it, s (tick lateness ~5 µs instead of ~0.1 ms; "
                                  "costs spin_wait × rate of a core), at most half a period, 0 = sleep only",

@@ -442,9 +442,16 @@ def test_realtime_priority_is_applied_to_every_thread_once_ready_and_0_is_normal
 
 
 def test_diagnostics_report_the_scheduling_in_force(probe, controller):
-    """The loop status names the realtime_priority outcome (runtime.set_realtime_priority's status): the module's
-    controller runs config/controller.yaml's 0."""
-    assert loop_values(probe, lambda v: "realtime_priority" in v)["realtime_priority"] == "0 (normal scheduling)"
+    """The loop status names the scheduling outcome (runtime.set_scheduling's status): the module's controller runs
+    config/controller.yaml's realtime_priority 0, so normal scheduling with the default time_slice 0.5 ms, which
+    every thread has (read from the kernel) where the kernel honours it (Linux >= 6.12)."""
+    from conftest import custom_slices_supported, thread_slices
+    status = loop_values(probe, lambda v: "realtime_priority" in v)["realtime_priority"]
+    if custom_slices_supported():
+        assert status == "0 (normal scheduling); slice 0.5 ms"
+        assert thread_slices(controller.pid) == {500_000}
+    else:
+        assert status.startswith("0 (normal scheduling); slice not honoured ("), status
 
 
 def test_sigint_stops_the_controller_with_status_0(launch):

@@ -234,6 +234,8 @@ def test_config_driver_yaml_holds_the_built_in_defaults_and_enables_the_bus_watc
     assert (p["friction"], p["quantize"], p["overload_time"], p["servo_config"]) == (
         d.friction, d.quantize, d.overload_time_s, d.servo_config)
     assert p["bus_watchdog"] == 25 and d.bus_watchdog == 0
+    from omx_control.ros.scheduling import TIME_SLICE_S
+    assert p["time_slice"] == TIME_SLICE_S == 5e-4              # the node's default (issue 11), stated in the file
     assert p["initial_positions"] == [0.0] * 4 and p["joints"] == NAMES
 
 

@@ -551,11 +551,26 @@ def test_realtime_priority_is_applied_where_the_machine_allows_it_and_reported_r
         assert status == "10 (SCHED_FIFO)", status
         assert thread_policies(proc.pid) == {(os.SCHED_FIFO, 10)}     # every thread: the executor's and DDS's
     else:
-        assert status.startswith("10 refused (") and status.endswith("normal scheduling"), status
+        assert status.startswith("10 refused (") and ": normal scheduling; slice" in status, status
         assert thread_policies(proc.pid) == {(os.SCHED_OTHER, 0)}
         assert bus.probe.wait_until(lambda: "realtime_priority refused" in proc.stderr, 5.0), proc.stderr
     count = len(bus.unique())
     assert bus.probe.wait_until(lambda: len(bus.unique()) >= count + 100, 10.0)   # and it keeps publishing
+
+
+def test_realtime_at_normal_scheduling_runs_every_thread_with_the_time_slice(driver):
+    """realtime_priority 0 (config/driver.yaml): normal scheduling with the default time_slice 0.5 ms
+    (runtime.set_scheduling, issue 11) on every thread of the driver, read from the kernel where it honours it
+    (Linux >= 6.12), and the diagnostics say so; the policy stays SCHED_OTHER."""
+    proc, bus = driver(None, mode="realtime", rate=500.0, diagnostics_rate=10.0)
+    status = bus.diag(lambda d: "realtime_priority" in d["omx_driver: bus"])["omx_driver: bus"]["realtime_priority"]
+    from conftest import custom_slices_supported, thread_policies, thread_slices
+    assert thread_policies(proc.pid) == {(os.SCHED_OTHER, 0)}
+    if custom_slices_supported():
+        assert status == "0 (normal scheduling); slice 0.5 ms"
+        assert thread_slices(proc.pid) == {500_000}
+    else:
+        assert status.startswith("0 (normal scheduling); slice not honoured ("), status
 
 
 @pytest.mark.parametrize("settings", [dict(substeps=1), dict(substeps=8), dict(friction=True)],

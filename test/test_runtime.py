@@ -539,3 +539,52 @@ def test_the_sample_writers_history_covers_a_quarter_second_at_their_rate():
     for qos in (runtime.sample_qos(4000), runtime.COMMAND_QOS):
         assert (qos.history, qos.reliability, qos.durability) == (HistoryPolicy.KEEP_LAST, ReliabilityPolicy.RELIABLE,
                                                                   DurabilityPolicy.VOLATILE)
+
+
+_SCHEDULING_CHILD = """
+import json, os, threading
+from omx_control.ros.scheduling import set_scheduling
+def slices():
+    out = set()
+    for tid in os.listdir('/proc/self/task'):
+        with open(f'/proc/self/task/{tid}/sched') as f:
+            out.update(int(line.split(':')[1]) for line in f if line.startswith('se.slice'))
+    return sorted(out)
+threading.Thread(target=threading.Event().wait, daemon=True).start()     # a second thread, started before
+before = slices()
+unchanged = set_scheduling(0, 0.0)
+after_default = slices()
+status = set_scheduling(0, float(os.environ['SLICE_S']))
+later = []
+thread = threading.Thread(target=lambda: later.extend(slices()))          # started after: inherits the slice
+thread.start(); thread.join()
+with open('/proc/self/timerslack_ns') as f:
+    slack = int(f.read())
+print(json.dumps(dict(before=before, unchanged=unchanged, after_default=after_default, status=status,
+                      after=slices(), later=later, slack=slack, policy=os.sched_getscheduler(0))))
+"""
+
+
+@pytest.mark.parametrize("slice_s, expected_ns", [(5e-4, 500_000), (1e-5, 100_000)], ids=["0.5ms", "clamped"])
+def test_time_slice_is_set_on_every_thread_at_normal_scheduling_with_1us_timer_slack(slice_s, expected_ns):
+    """runtime.set_scheduling(0, slice) (the nodes' `time_slice`, omx_control.ros.scheduling): at normal scheduling
+    every thread of the process, and one started afterwards, has the slice in the kernel (/proc/self/task/*/sched
+    se.slice, ns; Linux >= 6.12 clamps requests below 0.1 ms to it) and the status says so; the calling thread's
+    timer slack is 1 µs (Linux's default is 50 µs); the policy stays SCHED_OTHER. time_slice 0 leaves the kernel's
+    slice as it was. Older kernels: the status says the slice is not honoured. Run in a child process (it changes
+    the process's scheduling)."""
+    import json
+    import os as _os
+    from conftest import custom_slices_supported
+    out = subprocess.run([sys.executable, "-c", _SCHEDULING_CHILD], capture_output=True, text=True, timeout=60,
+                         env=dict(_os.environ, SLICE_S=str(slice_s)), cwd=str(REPO))
+    assert out.returncode == 0, out.stderr
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r["unchanged"] == "0 (normal scheduling); default slice" and r["after_default"] == r["before"]
+    assert r["slack"] == 1_000 and r["policy"] == _os.SCHED_OTHER
+    if custom_slices_supported():
+        assert r["status"] == f"0 (normal scheduling); slice {expected_ns * 1e-6:g} ms"
+        assert r["before"] != [expected_ns]          # the kernel's default differs, so the change is seen
+        assert r["after"] == [expected_ns] and r["later"] == [expected_ns]
+    else:
+        assert r["status"].startswith("0 (normal scheduling); slice not honoured ("), r["status"]

@@ -199,6 +199,12 @@ class Controller(Node):
                                          "SCHED_FIFO priority of the controller's threads once it is ready (1-99, "
                                          "needs CAP_SYS_NICE), 0 = normal scheduling", int_range=(0, 99),
                                          read_only=True)
+        self.time_slice = declare(self, "time_slice", float(defaults.get("time_slice", runtime.TIME_SLICE_S)),
+                                  "at normal scheduling: the time slice asked of the fair scheduler for the "
+                                  "node's threads once it is ready, s (Linux >= 6.12, clamped to 0.1-100 ms: a "
+                                  "node that wakes with a shorter slice preempts a CPU-bound process), 0 = the "
+                                  "kernel's default",
+                                  float_range=(0.0, 0.1), read_only=True)
         reason = validate(settings, n)
         if reason:
             raise ConfigError(reason)
@@ -272,7 +278,7 @@ class Controller(Node):
         self._warm_up()
         # after the start-up (imports, kernels, warm-up) at normal scheduling: the executor and DDS threads from here,
         # in force when "ready" is logged
-        self.priority_status = runtime.set_realtime_priority(self.realtime_priority)
+        self.priority_status = runtime.set_scheduling(self.realtime_priority, self.time_slice)
         if "refused" in self.priority_status:
             self.get_logger().warning(f"realtime_priority {self.priority_status}")
         self.get_logger().info(

@@ -73,6 +73,8 @@ from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
+from omx_control.ros.scheduling import (  # noqa: E402,F401  (the nodes' scheduling, re-exported)
+    TIME_SLICE_S, request_time_slice, set_realtime_priority, set_scheduling)
 from omx_control.ros.wire import (  # noqa: E402
     FIELDS, MAX_JOINTS, MAX_MESSAGE_BYTES, Float64ArrayWire, JointStateWire, OtherRepresentation, Sample, WireError,
     check_limits, header_sequence_count, known_representation)
@@ -89,7 +91,8 @@ __all__ = [
     "SAMPLE_HISTORY_S", "SENSOR_QOS", "Sample", "StartupInterrupt",
     "ThrottledWarnings", "subscribe_bounded", "subscribe_joint_states",
     "declare", "install_startup_handlers", "joint_state", "message_type", "ns_to_stamp", "request_exit",
-    "run_node", "sample_qos", "set_realtime_priority", "stamp_to_ns", "stop_requested",
+    "TIME_SLICE_S", "request_time_slice", "run_node", "sample_qos", "set_realtime_priority", "set_scheduling",
+    "stamp_to_ns", "stop_requested",
 ]
 
 # --------------------------------------------------------------------------- QoS
@@ -501,37 +504,6 @@ def declare(node: Node, name: str, default: ParamValue, description: str, *,
 def stamp_to_ns(stamp: Time) -> int:
     """builtin_interfaces/Time (e.g. ``msg.header.stamp``) → int nanoseconds."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def set_realtime_priority(priority: int) -> str:
-    """SCHED_FIFO at `priority` (1-99) for every thread of this process — the executor's and the DDS threads that
-    receive the samples (a state waiting in a normal-priority DDS thread waits behind any CPU-bound process);
-    threads started later inherit it. What ros2_control's `thread_priority` does for its loop. 0 = normal
-    scheduling. Refused (no CAP_SYS_NICE / RLIMIT_RTPRIO) -> the process keeps normal scheduling. Returns the
-    status for diagnostics: "P (SCHED_FIFO)", "P refused (reason): normal scheduling" or "0 (normal
-    scheduling)". Measured here (realtime 1 kHz loop, one CPU-bound process beside it, bench_loop_stress
-    --scheduling normal fifo): 88-91 % of the samples answered in the worst 1 s window at normal scheduling,
-    99.2-100 % with the driver at 40 and the controller at 30. All threads or none: a refusal undoes the rest."""
-    if not priority:
-        return "0 (normal scheduling)"
-    param = os.sched_param(int(priority))
-    try:
-        tids = [int(t) for t in os.listdir("/proc/self/task")]
-    except OSError:
-        tids = [0]
-    for k, tid in enumerate(tids):
-        try:
-            os.sched_setscheduler(tid, os.SCHED_FIFO, param)
-        except ProcessLookupError:
-            continue                                   # a thread that has just ended
-        except (OSError, AttributeError) as exc:
-            for done in tids[:k]:                      # undo: all threads or none
-                try:
-                    os.sched_setscheduler(done, os.SCHED_OTHER, os.sched_param(0))
-                except OSError:
-                    pass
-            return f"{priority} refused ({exc}): normal scheduling"
-    return f"{priority} (SCHED_FIFO)"
 
 
 def ns_to_stamp(ns: int) -> Time:
