@@ -23,6 +23,17 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from omx_control.model import dynamics as _dyn
+
+
+def _drop_stale_kernel_cache() -> None:
+    """`set_point_torque_one` embeds the model's gravity kernels (omx_control/model/dynamics.py)."""
+    from omx_control.kernel_cache import drop_stale_kernel_cache
+    drop_stale_kernel_cache(__file__, [_dyn.__file__])
+
+
+_drop_stale_kernel_cache()
+
 
 def _matvec(matrix, vector):
     """(..., n, n) @ (..., n) -> (..., n)."""
@@ -145,33 +156,79 @@ def set_point_torque_lanes(law_code, gravity, q, dq, qd, kp, kd, torque_limit, o
             out[i, l] = min(max(u, -lim), lim)      # `saturate`: np.minimum(np.maximum(u, −lim), lim)
 
 
+@nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def set_point_torque_one(law_code, q, dq, qd, kp, kd, torque_limit, out, lanes, ws, mapped, a_map, kind, joint_xyz,
+                         joint_rot, axis, mass, com, inertia, gravity):
+    """`set_point_torque_lanes` for one arm, G computed here by the model's kernel (`dynamics.gravity_one`): one
+    compiled call per control sample. q, dq, qd, kp, kd (n,) in robot coordinates (rad, rad/s, N·m/rad,
+    N·m·s/rad); torque_limit (n,) N·m; out (n,) N·m; lanes (6, n, 1) and ws = dynamics.make_workspace(n) scratch.
+    mapped: the robot's angles θ map to the chain's by q_c = A θ (a_map = A, `RobotModel.chain_map`), so
+    G(θ) = Aᵀ G_c(A θ) (congruence, as `RobotModel.gravity`); the rest are the chain's arrays in
+    `RobotModel._args()` order and the gravity vector (3,) m/s²."""
+    n = q.shape[0]
+    g, qc = lanes[0, :, 0], lanes[5, :, 0]          # scratch: G, then the chain angles, before the law uses them
+    if law_code != 2:
+        at = q if law_code == 0 else qd               # pdgc: G(θ); pd_desired_gravity: G(θd)
+        for i in range(n):
+            if mapped:
+                acc = 0.0
+                for j in range(n):
+                    acc += a_map[i, j] * at[j]
+                qc[i] = acc
+            else:
+                qc[i] = at[i]
+        gc = lanes[4, :, 0]
+        _dyn.gravity_one(qc, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, ws, gc)
+        for i in range(n):
+            if mapped:
+                acc = 0.0
+                for k in range(n):
+                    acc += a_map[k, i] * gc[k]
+                g[i] = acc
+            else:
+                g[i] = gc[i]
+    for i in range(n):
+        lanes[1, i, 0], lanes[2, i, 0], lanes[3, i, 0], lanes[4, i, 0] = q[i], dq[i], kp[i], kd[i]
+    set_point_torque_lanes(law_code, lanes[0], lanes[1], lanes[2], qd, lanes[3], lanes[4], torque_limit, lanes[5], 1)
+    for i in range(n):
+        out[i] = lanes[5, i, 0]
+
+
 class SetPointLaw:
     """One control sample of a set-point law through `set_point_torque_lanes`, the compiled law the tuner's rollouts
     run: the controller node answers joint_states with it, so the node and the tuner share one implementation
     (issue 8). `law` a SET_POINT_LAWS name; `torque_limit` N·m, scalar or (n,). Call with q, dq, qd (n,) rad,
     rad/s, kp, kd (n,): the saturated torque (n,) N·m (a new array); `robot` gives G(θ) (pdgc) or G(θd)
-    (pd_desired_gravity). `pd` is left to the numpy law when θ̇d ≠ 0 (a trajectory): `handles(dqd)`."""
+    (pd_desired_gravity). `pd` is left to the numpy law when θ̇d ≠ 0 (a trajectory): `handles(dqd)`.
+
+    One compiled call a sample (`set_point_torque_one`, G from the model's kernel on scratch made here): 5.9 µs
+    against 15.9 µs for `RobotModel.gravity` + the lane law, and 29 against 78 µs with the caches cold, as in the
+    loop (measured here, issue 11: the controller's callback is what separates it from an echo node)."""
 
     def __init__(self, law, robot, torque_limit):
         self.code = SET_POINT_LAWS[law]
         self.robot = robot
-        self.torque_limit = np.ascontiguousarray(np.broadcast_to(np.asarray(torque_limit, float), (robot.n,)))
-        self._lanes = np.empty((6, robot.n, 1))                 # gravity, q, dq, kp, kd, out as (n, 1) lanes
-        self._qd = np.empty(robot.n)      # θd copied: one array type for the kernel whatever the caller's flags are
-                                          # (a read-only θd was a second numba specialisation, ~10 ms at the first tick)
+        n = robot.n
+        self.torque_limit = np.ascontiguousarray(np.broadcast_to(np.asarray(torque_limit, float), (n,)))
+        self._lanes = np.empty((6, n, 1))                 # gravity, q, dq, kp, kd, out as (n, 1) lanes
+        self._ws = _dyn.make_workspace(n)
+        self._out = np.empty(n)
+        self._mapped = robot.chain_map is not None
+        self._a_map = np.ascontiguousarray(robot.chain_map if self._mapped else np.eye(n), dtype=float)
+        self._model = (*robot._args(), robot.gravity_vector)
+        # the inputs copied: one array type for the kernel whatever the caller's flags are (a read-only θd was a
+        # second numba specialisation, ~10 ms at the first tick)
+        self._in = tuple(np.empty(n) for _ in range(5))
 
     def handles(self, dqd) -> bool:
         return self.code != SET_POINT_LAWS["pd"] or not np.any(dqd)
 
     def __call__(self, q, dq, qd, kp, kd):
-        lanes = self._lanes
-        if self.code != SET_POINT_LAWS["pd"]:
-            lanes[0, :, 0] = self.robot.gravity(q if self.code == SET_POINT_LAWS["pdgc"] else qd)
-        lanes[1, :, 0], lanes[2, :, 0], lanes[3, :, 0], lanes[4, :, 0] = q, dq, kp, kd
-        self._qd[:] = qd
-        set_point_torque_lanes(self.code, lanes[0], lanes[1], lanes[2], self._qd, lanes[3], lanes[4],
-                               self.torque_limit, lanes[5], 1)
-        return lanes[5, :, 0].copy()
+        q_, dq_, qd_, kp_, kd_ = self._in
+        q_[:], dq_[:], qd_[:], kp_[:], kd_[:] = q, dq, qd, kp, kd
+        set_point_torque_one(self.code, q_, dq_, qd_, kp_, kd_, self.torque_limit, self._out, self._lanes, self._ws,
+                             self._mapped, self._a_map, *self._model)
+        return self._out.copy()
 
 
 # ------------------------------------------------------------------------------------------- voltage-level law

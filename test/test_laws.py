@@ -147,25 +147,29 @@ def test_batch_of_100_gain_sets_equals_one_by_one(name):
         assert together[i] == pytest.approx(single, abs=1e-12)
 
 
+@pytest.mark.parametrize("robot_name", ["omx_x", "chen2003"])
 @pytest.mark.parametrize("name", ["pdgc", "pd_desired_gravity", "pd"])
-def test_the_node_s_compiled_set_point_law_equals_the_numpy_law_bit_for_bit(name):
-    """laws.SetPointLaw (the controller's tick; the same kernel, set_point_torque_lanes, as the tuner's rollouts) =
-    saturate(law(...)) exactly (seed 000 eq. 54, seed 001 eq. 11 at torque level, seed 002 eq. 2 with θ̇d = 0), at
-    500 random states inside and beyond the ±4 N·m limit; `pd` with θ̇d ≠ 0 is left to the numpy law."""
+def test_the_node_s_compiled_set_point_law_equals_the_numpy_law_bit_for_bit(name, robot_name):
+    """laws.SetPointLaw (the controller's tick: set_point_torque_one, G from dynamics.gravity_one and the tuner's
+    set_point_torque_lanes in one compiled call) = saturate(law(...)) exactly (seed 000 eq. 54, seed 001 eq. 11 at
+    torque level, seed 002 eq. 2 with θ̇d = 0), at 500 random states inside and beyond the ±4 N·m limit, on the
+    OM-X and on seed 002's robot (absolute link angles: G(θ) = Aᵀ G_c(A θ), the chain_map path); `pd` with θ̇d ≠ 0
+    is left to the numpy law."""
     from omx_control import laws
-    robot = load_robot("omx_x")
+    robot = load_robot(robot_name)
+    n = robot.n
     rng = np.random.default_rng(7)
     compiled = laws.SetPointLaw(name, robot, 4.0)
     worst = 0.0
     for _ in range(500):
-        q, dq, qd = rng.uniform(-1.5, 1.5, 4), rng.normal(0.0, 2.0, 4), rng.uniform(-1.5, 1.5, 4)
-        kp, kd = rng.uniform(0.1, 60.0, 4), rng.uniform(0.01, 3.0, 4)
-        expected = laws.saturate(laws.LAWS[name](robot, q, dq, qd, np.zeros(4), np.zeros(4), kp, kd), 4.0)
+        q, dq, qd = rng.uniform(-1.5, 1.5, n), rng.normal(0.0, 2.0, n), rng.uniform(-1.5, 1.5, n)
+        kp, kd = rng.uniform(0.1, 60.0, n), rng.uniform(0.01, 3.0, n)
+        expected = laws.saturate(laws.LAWS[name](robot, q, dq, qd, np.zeros(n), np.zeros(n), kp, kd), 4.0)
         got = compiled(q, dq, qd, kp, kd)
         np.testing.assert_array_equal(got, expected)
         worst = max(worst, np.abs(expected).max())
     assert worst == 4.0                                         # the saturation was exercised
-    assert compiled.handles(np.zeros(4)) and compiled.handles(np.ones(4)) == (name != "pd")
+    assert compiled.handles(np.zeros(n)) and compiled.handles(np.ones(n)) == (name != "pd")
 
 
 @pytest.mark.parametrize("name", ["pdgc", "pd_desired_gravity"])
@@ -174,7 +178,8 @@ def test_read_only_inputs_reach_the_compiled_kernels_as_the_warm_up_s_array_type
     reference schedule hands out read-only θd (and message bytes are read-only views). numba keys a specialisation
     on the read-only flag, so the first real tick loaded a second one from the cache (measured: 5-15 ms inside the
     first joint_states callback). SetPointLaw and the model's batch API copy read-only input: after a writable call,
-    read-only q, θ̇, θd add no specialisation of set_point_torque_lanes or evaluate_batch, with the same torques."""
+    read-only q, θ̇, θd add no specialisation of set_point_torque_one, set_point_torque_lanes or evaluate_batch,
+    with the same torques."""
     from omx_control.model import dynamics
     robot = load_robot("omx_x")
     law = laws.SetPointLaw(name, robot, 4.0)
@@ -182,7 +187,8 @@ def test_read_only_inputs_reach_the_compiled_kernels_as_the_warm_up_s_array_type
     kp, kd = np.full(4, 3.0), np.full(4, 0.3)
     writable = law(q, dq, qd, kp, kd)
     robot.gravity(qd)
-    before = (len(laws.set_point_torque_lanes.signatures), len(dynamics.evaluate_batch.signatures))
+    before = (len(laws.set_point_torque_one.signatures), len(laws.set_point_torque_lanes.signatures),
+              len(dynamics.evaluate_batch.signatures))
     frozen = []
     for x in (q, dq, qd):
         x = x.copy()
@@ -190,4 +196,5 @@ def test_read_only_inputs_reach_the_compiled_kernels_as_the_warm_up_s_array_type
         frozen.append(x)
     np.testing.assert_array_equal(law(*frozen, kp, kd), writable)
     np.testing.assert_array_equal(robot.gravity(frozen[2]), robot.gravity(qd))
-    assert (len(laws.set_point_torque_lanes.signatures), len(dynamics.evaluate_batch.signatures)) == before
+    assert (len(laws.set_point_torque_one.signatures), len(laws.set_point_torque_lanes.signatures),
+            len(dynamics.evaluate_batch.signatures)) == before

@@ -60,6 +60,23 @@ def test_eq47_gravity_matches_pinocchio_on_1000_configurations(omx, reference, s
     assert worst <= TOL
 
 
+def test_eq47_gravity_of_one_configuration_on_its_workspace_equals_the_batch_kernel_and_pinocchio(omx, reference,
+                                                                                                 samples):
+    """dynamics.gravity_one (the controller's per-sample G, on a workspace made once) = RobotModel.gravity of the
+    batch kernel bit for bit, and Pinocchio within TOL, at 1000 configurations with one workspace reused."""
+    from omx_control.model import dynamics
+    model, data = reference
+    q, _ = samples
+    ws, g = dynamics.make_workspace(omx.n), np.empty(omx.n)
+    batch = omx.gravity(q)
+    worst = 0.0
+    for qi, gi in zip(q, batch):
+        dynamics.gravity_one(qi, *omx._args(), omx.gravity_vector, ws, g)
+        np.testing.assert_array_equal(g, gi)
+        worst = max(worst, np.abs(g - pin.computeGeneralizedGravity(model, data, qi)).max())
+    assert worst <= TOL
+
+
 def test_eq50_bdot_minus_2c_is_skew_symmetric(omx, samples):
     """Ḃ = Σ_k ∂B/∂q_k q̇_k by central differences along q̇ (step 1e-6 s), then N = Ḃ − 2C, N + Nᵀ = 0."""
     q, dq = samples

@@ -19,6 +19,7 @@ def precompile(verbose: bool = True) -> float:
     from omx_sim_driver.plant import Plant
     from omx_sim_driver.servo import ServoBank, load_servo_params
 
+    from ..laws import SET_POINT_LAWS, SetPointLaw
     from ..model import load_robot
 
     start = time.perf_counter()
@@ -34,6 +35,8 @@ def precompile(verbose: bool = True) -> float:
             robot.frame_placement(q)
         if robot.chain_map is None:
             robot.forward_dynamics(one, one, one, free=np.ones(robot.n, dtype=bool))
+        for law in SET_POINT_LAWS:                      # the controller's compiled law (laws.set_point_torque_one)
+            SetPointLaw(law, robot, 4.0)(one, one, one, one + 1.0, one + 1.0)
         for motor in ("ideal", "dc_motor"):
             for shape in ((robot.n,), (4, robot.n)):
                 servos = ServoBank(load_servo_params("xm430_w350"), shape, motor_model=motor)

@@ -620,6 +620,23 @@ def forward_dynamics(q, dq, tau, free, kind, joint_xyz, joint_rot, axis, mass, c
 
 
 @nb.njit(**_JIT)
+def gravity_one(q, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, ws, g):
+    """G(q) of seed 000 eq. (47) at one configuration, q (n,) chain angles (rad), into g (n,) N·m: the stages of
+    `evaluate_batch`'s G (frames, Jacobians, gravity) on a workspace made once, ws = make_workspace(n), so nothing
+    is allocated (a controller's per-sample call: `laws.set_point_torque_one`)."""
+    lanes, e, o, cm, iw, jv, pw, r, rj, rq, qw, gw = (ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], ws[6], ws[13],
+                                                      ws[14], ws[15], ws[16], ws[22])
+    n = q.shape[0]
+    for i in range(n):
+        qw[i, 0] = q[i]
+    _frames(lanes, kind, joint_xyz, joint_rot, axis, com, inertia, qw, e, o, cm, iw, r, rj, rq)
+    _jacobians(lanes, e, o, cm, iw, jv, pw)
+    _gravity(lanes, mass, gravity, jv, gw)
+    for i in range(n):
+        g[i] = gw[i, 0]
+
+
+@nb.njit(**_JIT)
 def make_mapped_scratch(n):
     """Scratch of `forward_dynamics_mapped` (and of `forward_dynamics`: its first four entries ws, b, c, g) for an
     n-joint chain: the workspace, the chain's B, C, G, an all-free mask and the chain-coordinate q, q̇, τ, q̈."""
