@@ -1,11 +1,42 @@
-"""Timing figures of the realtime loop (pure, numpy only): delays counted in a fixed-bin histogram.
+"""Timing figures of the realtime loop (pure: numpy, and one small compiled kernel): delays counted in a fixed-bin
+histogram, and which remembered command a state's effort reports.
 
 Used by the driver (tick lateness, answer latency; omx_sim_driver.driver) and the controller (the age of the
-states it answers; omx_control.nodes.controller): O(1) to add at 1-4 kHz, percentiles on demand.
+states it answers, the delay of its commands; omx_control.nodes.controller): O(1) to add at 1-4 kHz, percentiles
+on demand.
 """
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
+
+
+@nb.njit(cache=True, nogil=True)
+def only_match(ring, values, tolerance):
+    """Index of the one row of ring (R, n) equal to values (n,) within tolerance × (1 + max|values|) in every
+    entry; -1 when no row or several rows match, or values are not finite. Rows of inf never match. The
+    controller's command-delay measurement, every 4th state: ~1 µs against ~15 µs for the same numpy
+    expression on these tiny arrays (abs, max, compare, flatnonzero), which ran inside the tick."""
+    n = values.shape[0]
+    scale = 0.0
+    for i in range(n):
+        a = abs(values[i])
+        if not a <= 1.7976931348623157e308:            # NaN or inf
+            return -1
+        scale = max(scale, a)
+    tol = tolerance * (1.0 + scale)
+    found = -1
+    for r in range(ring.shape[0]):
+        same = True
+        for i in range(n):
+            if not abs(ring[r, i] - values[i]) <= tol:
+                same = False
+                break
+        if same:
+            if found >= 0:
+                return -1
+            found = r
+    return found
 
 
 class DelayHistogram:

@@ -51,6 +51,9 @@ def precompile(verbose: bool = True) -> float:
         rollout = FastRollout(task, integrator=integrator)
         rollout(*gains, record=True)
         rollout(*gains, abort_index="ISE", abort_above=np.zeros(2))
+    # the controller's command-delay match (omx_control.timing)
+    from ..timing import only_match
+    only_match(np.full((16, 4), np.inf), np.zeros(4), 1e-9)
     # omx_analyze's MCAP record scanner and bulk decoder (omx_control.bags.mcap_scan)
     from ..bags import mcap_scan
     mcap_scan.warm_up()

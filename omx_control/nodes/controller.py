@@ -60,7 +60,7 @@ from omx_control.joint_io import JointInputError, JointOrder
 from omx_control.model import load_robot
 from omx_control.ros.wire import FIELDS, Sample
 from omx_control.references import ReferenceSchedule
-from omx_control.timing import DelayHistogram
+from omx_control.timing import DelayHistogram, only_match
 
 try:  # seed 001 eq. 23 bound (lead's module)
     from omx_control.model.gain_bounds import proportional_gain_bounds
@@ -81,7 +81,7 @@ RATE_CHANGE = 0.25         # a rate differing by more than this fraction from th
 WORSE_CHECKS = 2           # housekeeping checks (0.1 s each) in a row that must see slower timing to act on it
 BETTER_CHECKS = 10         # ... and faster timing before the configured gains come back
 ECHO_RING = 16             # commands remembered to find which one a state's effort reports
-ECHO_EVERY = 4             # match every 4th state (~5 µs each)
+ECHO_EVERY = 4             # match every 4th state (timing.only_match + reordering the effort: ~5 µs each)
 ECHO_TOLERANCE = 1e-9      # N·m (+ the same relative): the driver's effort = k_t × (u / k_t)
 ECHO_MIN = 16              # matched lags per delay measurement
 MAX_DELAY_S = 0.008        # a measured delay is capped at this much time (fallback gains were verified stable at
@@ -412,10 +412,9 @@ class Controller(Node):
             return
         if effort is None:
             return
-        matches = np.flatnonzero(np.abs(self._u_ring - effort).max(axis=1)
-                                 <= ECHO_TOLERANCE * (1.0 + np.abs(effort).max()))
-        if matches.size == 1:             # several: equal commands (saturated, at rest), the lag is unknown
-            self.lags_recent.add(stamp_ns - int(self._u_stamps[matches[0]]))
+        match = only_match(self._u_ring, effort, ECHO_TOLERANCE)
+        if match >= 0:                    # none, or several: equal commands (saturated, at rest), the lag is unknown
+            self.lags_recent.add(stamp_ns - int(self._u_stamps[match]))
 
     def _warm_up(self):
         """Run the tick's computations once (every law's kernels, saturation, the wire encoders) so that the
