@@ -157,6 +157,20 @@ def set_point_torque_lanes(law_code, gravity, q, dq, qd, kp, kd, torque_limit, o
 
 
 @nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def _times_map(mapped, a, x, out, transposed):
+    """out = A x (transposed: Aᵀ x) for a robot with a chain_map A (mapped), else out = x; (n,) arrays."""
+    n = x.shape[0]
+    for i in range(n):
+        if not mapped:
+            out[i] = x[i]
+            continue
+        acc = 0.0
+        for j in range(n):
+            acc += (a[j, i] if transposed else a[i, j]) * x[j]
+        out[i] = acc
+
+
+@nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 def set_point_torque_one(law_code, q, dq, qd, kp, kd, torque_limit, out, lanes, ws, mapped, a_map, kind, joint_xyz,
                          joint_rot, axis, mass, com, inertia, gravity):
     """`set_point_torque_lanes` for one arm, G computed here by the model's kernel (`dynamics.gravity_one`): one
@@ -168,25 +182,10 @@ def set_point_torque_one(law_code, q, dq, qd, kp, kd, torque_limit, out, lanes, 
     n = q.shape[0]
     g, qc = lanes[0, :, 0], lanes[5, :, 0]          # scratch: G, then the chain angles, before the law uses them
     if law_code != 2:
-        at = q if law_code == 0 else qd               # pdgc: G(θ); pd_desired_gravity: G(θd)
-        for i in range(n):
-            if mapped:
-                acc = 0.0
-                for j in range(n):
-                    acc += a_map[i, j] * at[j]
-                qc[i] = acc
-            else:
-                qc[i] = at[i]
         gc = lanes[4, :, 0]
+        _times_map(mapped, a_map, q if law_code == 0 else qd, qc, False)   # pdgc: G(θ); pd_desired_gravity: G(θd)
         _dyn.gravity_one(qc, kind, joint_xyz, joint_rot, axis, mass, com, inertia, gravity, ws, gc)
-        for i in range(n):
-            if mapped:
-                acc = 0.0
-                for k in range(n):
-                    acc += a_map[k, i] * gc[k]
-                g[i] = acc
-            else:
-                g[i] = gc[i]
+        _times_map(mapped, a_map, gc, g, True)
     for i in range(n):
         lanes[1, i, 0], lanes[2, i, 0], lanes[3, i, 0], lanes[4, i, 0] = q[i], dq[i], kp[i], kd[i]
     set_point_torque_lanes(law_code, lanes[0], lanes[1], lanes[2], qd, lanes[3], lanes[4], torque_limit, lanes[5], 1)
@@ -201,9 +200,10 @@ class SetPointLaw:
     rad/s, kp, kd (n,): the saturated torque (n,) N·m (a new array); `robot` gives G(θ) (pdgc) or G(θd)
     (pd_desired_gravity). `pd` is left to the numpy law when θ̇d ≠ 0 (a trajectory): `handles(dqd)`.
 
-    One compiled call a sample (`set_point_torque_one`, G from the model's kernel on scratch made here): 5.9 µs
-    against 15.9 µs for `RobotModel.gravity` + the lane law, and 29 against 78 µs with the caches cold, as in the
-    loop (measured here, issue 11: the controller's callback is what separates it from an echo node)."""
+    One compiled call a sample (`set_point_torque_one`, G from the model's kernel on scratch made here): 10.4 µs
+    against 17.3 µs for `RobotModel.gravity` + the lane law, and 83 against 95 µs with the caches cold as in the
+    loop (medians of 10 interleaved rounds here; issue 11: the callback is what separates the controller from an
+    echo node)."""
 
     def __init__(self, law, robot, torque_limit):
         self.code = SET_POINT_LAWS[law]
