@@ -1,12 +1,13 @@
 """Controller latency in the loop: realtime driver at 1 kHz, `omx_controller` answering every state.
 
     .venv/bin/python bench/bench_controller.py [--duration 30] [--rounds 3] [--rate 1000] [--driver-priority 0]
+                                               [--time-slice 0.0005]
 
 `--rounds` times two phases of `--duration` s each, alternating (the host's load drifts: alternating short phases
 compare the two nodes under the same conditions), each with a fresh `omx_driver` (realtime, ideal motor):
   1. baseline: a trivial echo node (this file with --echo) answers each joint_states sample on goal_current
-     with its stamp and zero current, nothing computed; same runtime (run_node, EventsExecutor, joint_state)
-     and the same reader QoS as the controller (runtime.NEWEST_QOS);
+     with its stamp and zero current, nothing computed; same runtime (run_node, EventsExecutor, joint_state),
+     the same reader QoS (runtime.NEWEST_QOS) and scheduling (`time_slice`) as the controller;
   2. `omx_controller` with config/controller.yaml (gains stable at every pose with commands up to 3 periods
      late, see that file); the π/4 step and the return are commanded during the phase, so the law works on a
      moving arm.
@@ -49,6 +50,9 @@ def echo_main():
             self.pub = self.create_publisher(JointState, "goal_current", runtime.COMMAND_QOS)
             self.zero = [0.0, 0.0, 0.0, 0.0]
             self.create_subscription(JointState, "joint_states", self.on_state, runtime.NEWEST_QOS)
+            # scheduled as the controller once ready (omx_control.ros.scheduling), so the baseline differs only
+            # in the work per state
+            runtime.set_scheduling(0, float(os.environ.get("BENCH_TIME_SLICE", runtime.TIME_SLICE_S)))
 
         def on_state(self, msg):
             self.pub.publish(runtime.joint_state(NAMES, msg.header.stamp, effort=self.zero))
@@ -152,7 +156,8 @@ class Phase:
         try:
             launch("driver", [str(BIN / "omx_driver"), "--ros-args", "-p", f"rate:={args.rate}",
                               "-p", "mode:=realtime", "-p", "motor_model:=ideal", "-p", "diagnostics_rate:=2.0",
-                              "-p", f"realtime_priority:={args.driver_priority}"])
+                              "-p", f"realtime_priority:={args.driver_priority}", "-p",
+                              f"time_slice:={args.time_slice}"])
             launch(tag, answer_argv)
             deadline = time.monotonic() + 60
             while time.monotonic() < deadline and int(latest.get("bus", {}).get("answered_samples", 0)) < 100:
@@ -202,11 +207,18 @@ def main():
     parser.add_argument("--rate", type=float, default=1000.0, help="driver rate, Hz (default 1000)")
     parser.add_argument("--driver-priority", type=int, default=0,
                         help="the driver's realtime_priority (SCHED_FIFO, 0 = normal scheduling; default 0)")
+    parser.add_argument("--time-slice", type=float, default=None,
+                        help="s, the time_slice of the driver, the controller and the echo node (default: the nodes' "
+                             "default, omx_control.ros.scheduling.TIME_SLICE_S; 0 = the kernel's)")
     parser.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.echo:
         echo_main()
         return
+    if args.time_slice is None:
+        from omx_control.ros.scheduling import TIME_SLICE_S
+        args.time_slice = TIME_SLICE_S
+    os.environ["BENCH_TIME_SLICE"] = str(args.time_slice)       # the echo node's (it runs this file)
 
     from omx_control.domains import hold_domain
     held = hold_domain()                # a free id in 1-101, held while the bench runs
@@ -226,13 +238,15 @@ def main():
         for k in range(args.rounds):
             echo = phase.run(f"echo{k}", [sys.executable, str(Path(__file__).resolve()), "--echo"], [])
             controller = phase.run(f"controller{k}", [str(BIN / "omx_controller"), "--ros-args", "--params-file",
-                                                      str(REPO / "config" / "controller.yaml")], [step, [0.0] * 4])
+                                                      str(REPO / "config" / "controller.yaml"), "-p",
+                                                      f"time_slice:={args.time_slice}"], [step, [0.0] * 4])
             rounds.append({"echo": echo, "controller": controller})
     finally:
         rclpy.try_shutdown()
 
     print(f"bench_controller: realtime driver at {args.rate:g} Hz, {args.rounds} rounds of {args.duration:g} s per "
-          f"node (driver realtime_priority {args.driver_priority}; logs: {logs})")
+          f"node (driver realtime_priority {args.driver_priority}, time_slice {args.time_slice:g} s for the three "
+          f"nodes; logs: {logs})")
     head = f"  {'':34s} {'p50 ms':>8s} {'p99 ms':>8s} {'p99.9 ms':>9s} {'max ms':>8s}"
     print("  in-process callback cost (no DDS), ms:")
     print(head)
