@@ -105,8 +105,9 @@ def main() -> None:
                     r = run_case(cpu, profile, slice_s, busy, args.seconds)
                     key = (profile, "busy" if busy else "idle", label)
                     results.setdefault(key, []).append(r)
-                    print(f"  round {rnd} {profile:8s} {key[1]:4s} {label:18s}: p50 {r['p50']:7.1f}  p99 {r['p99']:7.1f}"
-                          f"  p99.9 {r['p999']:7.1f}  max {r['max']:7.1f}  > 1 ms {100 * r['over_1ms']:5.2f} %"
+                    print(f"  round {rnd} {profile:8s} {key[1]:4s} {label:18s}: p50 {r['p50']:7.1f}"
+                          f"  p99 {r['p99']:7.1f}  p99.9 {r['p999']:7.1f}  max {r['max']:7.1f}"
+                          f"  > 1 ms {100 * r['over_1ms']:5.2f} %"
                           f"  ({r['status']})", flush=True)
     print("summary (worst round per case; ratio = default slice / nodes' time_slice, busy):")
     default, ours = slices

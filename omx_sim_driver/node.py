@@ -201,11 +201,8 @@ class DriverNode(Node):
                                          "the driver's threads (1-99, needs CAP_SYS_NICE), 0 = normal scheduling",
                                          int_range=(0, 99), read_only=True)
         self.time_slice = declare(self, "time_slice", runtime.TIME_SLICE_S,
-                                  "at normal scheduling: the time slice asked of the fair scheduler for the "
-                                  "node's threads once it is ready, s (Linux >= 6.12, clamped to 0.1-100 ms: a "
-                                  "node that wakes with a shorter slice preempts a CPU-bound process), 0 = the "
-                                  "kernel's default",
-                                  float_range=(0.0, 0.1), read_only=True)
+                                  "realtime mode, " + runtime.TIME_SLICE_DOC, float_range=(0.0, 0.1),
+                                  read_only=True)
         self.spin_wait = declare(self, "spin_wait", 0.0002, "realtime: busy-wait this long before each sample "
                                  "time instead of sleeping through it, s (tick lateness ~5 µs instead of ~0.1 ms; "
                                  "costs spin_wait × rate of a core), at most half a period, 0 = sleep only",

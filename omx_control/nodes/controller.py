@@ -200,11 +200,7 @@ class Controller(Node):
                                          "needs CAP_SYS_NICE), 0 = normal scheduling", int_range=(0, 99),
                                          read_only=True)
         self.time_slice = declare(self, "time_slice", float(defaults.get("time_slice", runtime.TIME_SLICE_S)),
-                                  "at normal scheduling: the time slice asked of the fair scheduler for the "
-                                  "node's threads once it is ready, s (Linux >= 6.12, clamped to 0.1-100 ms: a "
-                                  "node that wakes with a shorter slice preempts a CPU-bound process), 0 = the "
-                                  "kernel's default",
-                                  float_range=(0.0, 0.1), read_only=True)
+                                  runtime.TIME_SLICE_DOC, float_range=(0.0, 0.1), read_only=True)
         reason = validate(settings, n)
         if reason:
             raise ConfigError(reason)

@@ -74,7 +74,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from omx_control.ros.scheduling import (  # noqa: E402,F401  (the nodes' scheduling, re-exported)
-    TIME_SLICE_S, request_time_slice, set_realtime_priority, set_scheduling)
+    TIME_SLICE_DOC, TIME_SLICE_S, request_time_slice, set_realtime_priority, set_scheduling)
 from omx_control.ros.wire import (  # noqa: E402
     FIELDS, MAX_JOINTS, MAX_MESSAGE_BYTES, Float64ArrayWire, JointStateWire, OtherRepresentation, Sample, WireError,
     check_limits, header_sequence_count, known_representation)
@@ -91,8 +91,8 @@ __all__ = [
     "SAMPLE_HISTORY_S", "SENSOR_QOS", "Sample", "StartupInterrupt",
     "ThrottledWarnings", "subscribe_bounded", "subscribe_joint_states",
     "declare", "install_startup_handlers", "joint_state", "message_type", "ns_to_stamp", "request_exit",
-    "TIME_SLICE_S", "request_time_slice", "run_node", "sample_qos", "set_realtime_priority", "set_scheduling",
-    "stamp_to_ns", "stop_requested",
+    "TIME_SLICE_DOC", "TIME_SLICE_S", "request_time_slice", "run_node", "sample_qos", "set_realtime_priority",
+    "set_scheduling", "stamp_to_ns", "stop_requested",
 ]
 
 # --------------------------------------------------------------------------- QoS

@@ -14,8 +14,8 @@ from __future__ import annotations
 import ctypes
 import os
 
-__all__ = ["PR_SET_TIMERSLACK", "TIMER_SLACK_NS", "TIME_SLICE_S", "request_time_slice", "set_realtime_priority",
-           "set_scheduling"]
+__all__ = ["PR_SET_TIMERSLACK", "TIMER_SLACK_NS", "TIME_SLICE_DOC", "TIME_SLICE_S", "request_time_slice",
+           "set_realtime_priority", "set_scheduling"]
 
 #: sched_setattr / sched_getattr system call numbers (Linux; the Python os module has neither)
 _SCHED_ATTR_SYSCALLS = {"x86_64": (314, 315), "aarch64": (274, 275)}
@@ -27,6 +27,10 @@ TIMER_SLACK_NS = 1_000
 #: `spin_wait` 0.2 ms + the publish; a command or state callback: ~0.1-0.2 ms), shorter than a CPU-bound
 #: process's default slice (1.5-3 ms). The kernel clamps requests to 0.1-100 ms.
 TIME_SLICE_S = 5e-4
+#: The nodes' `time_slice` parameter description.
+TIME_SLICE_DOC = ("at normal scheduling: the time slice asked of the fair scheduler for the node's threads once it "
+                  "is ready, s (Linux >= 6.12, clamped to 0.1-100 ms: a node that wakes with a shorter slice "
+                  "preempts a CPU-bound process), 0 = the kernel's default")
 
 
 def set_realtime_priority(priority: int) -> str:
