@@ -28,6 +28,8 @@ from typing import Any, Optional
 
 import pytest
 
+from helpers.thread_sched import thread_slices  # noqa: F401  (the nodes' tests import it from here)
+
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 
@@ -140,18 +142,6 @@ def custom_slices_supported() -> bool:
     """Linux >= 6.12 honours a SCHED_OTHER task's own time slice (sched_attr.sched_runtime, EEVDF)."""
     major, minor = (int(x) for x in os.uname().release.split(".")[:2])
     return (major, minor) >= (6, 12)
-
-
-def thread_slices(pid: int) -> set:
-    """{se.slice in ns} over every thread of process `pid` (from the kernel, /proc/PID/task/TID/sched)."""
-    out = set()
-    for tid in os.listdir(f"/proc/{pid}/task"):
-        try:
-            with open(f"/proc/{pid}/task/{tid}/sched") as f:
-                out.update(int(line.split(":")[1]) for line in f if line.startswith("se.slice"))
-        except (FileNotFoundError, ProcessLookupError):
-            continue
-    return out
 
 
 def _kill_leftovers() -> None:

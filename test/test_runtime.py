@@ -542,14 +542,12 @@ def test_the_sample_writers_history_covers_a_quarter_second_at_their_rate():
 
 
 _SCHEDULING_CHILD = """
-import json, os, threading
+import json, os, sys, threading
+sys.path.insert(0, 'test')
+from helpers.thread_sched import thread_slices
 from omx_control.ros.scheduling import set_scheduling
 def slices():
-    out = set()
-    for tid in os.listdir('/proc/self/task'):
-        with open(f'/proc/self/task/{tid}/sched') as f:
-            out.update(int(line.split(':')[1]) for line in f if line.startswith('se.slice'))
-    return sorted(out)
+    return sorted(thread_slices(os.getpid()))
 threading.Thread(target=threading.Event().wait, daemon=True).start()     # a second thread, started before
 before = slices()
 unchanged = set_scheduling(0, 0.0)
