@@ -124,6 +124,40 @@ def test_config_error_from_node_init_exits_2_with_its_message(launch):
         "sample_node: error: fail_config is true: expected false (test of the exit-2 path)"]
 
 
+HALF_BUILT = """
+import omx_control.ros
+from omx_control.errors import ConfigError
+from omx_control.ros import StartupInterrupt, runtime
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+built = []
+class Half(Node):
+    def __init__(self):
+        super().__init__("half_built")
+        self.pub = self.create_publisher(Float64MultiArray, "half_built", 1)
+        built.append(self)
+        raise {exc}
+code = runtime.run_node(Half, ["half_built"], name="half_built")
+node = built[0]
+try:
+    node.get_name()
+    alive = True
+except Exception:
+    alive = False
+print("result", code, len(list(node.publishers)), alive, flush=True)
+"""
+
+
+@pytest.mark.parametrize("exc, code", [("ConfigError('half')", 2), ("StartupInterrupt('SIGINT')", 0)])
+def test_a_factory_that_raises_has_its_half_built_node_destroyed_before_the_context(launch, exc, code):
+    """run_node, a factory raising ConfigError (exit 2) or interrupted by a signal (exit 0) after its node and a
+    publisher exist: the half-built node is destroyed (no publisher left, its handle gone) before rclpy shuts
+    down, as a node that started is, not left to the interpreter's exit (runtime._destroy_partial_nodes)."""
+    proc = launch(sys.executable, "-c", HALF_BUILT.format(exc=exc))
+    assert proc.wait(30) == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == f"result {code} 0 False", (proc.stdout, proc.stderr)
+
+
 def test_request_exit_returns_the_requested_code(launch):
     proc = start_sample(launch, "exit_after:=0.3", "exit_code:=3")
     assert proc.wait(20) == 3

@@ -261,12 +261,14 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
             hook = spin_hook if spin_hook is not None else getattr(node, "on_spin", None)
             _warm_logging()
             _state.phase = _SPINNING
-        except StartupInterrupt:
+        except StartupInterrupt as exc:
             _state.phase = _STOPPING
+            _destroy_partial_nodes(exc)
             return 0
         except (ConfigError, ParameterException, _RCLError) as exc:
             _state.phase = _STOPPING
             print(f"{program}: error: {_reason(exc, initialised)}", file=sys.stderr, flush=True)
+            _destroy_partial_nodes(exc)
             return 2
         timeout = getattr(node, "spin_timeout_s", None)
         while not _state.stop_requested:
@@ -293,6 +295,32 @@ def _warm_logging() -> None:
         inspect.getframeinfo(sys._getframe(0), context=1)
     except Exception:  # noqa: BLE001 - only an optimisation
         pass
+
+
+def _partial_nodes(exc: BaseException) -> list:
+    """The nodes a failed factory left half-built: the `self` of every frame of the exception's traceback that
+    is a Node (the factory's __init__, and rclpy's Node.__init__ when that raised), each once."""
+    found, tb = [], exc.__traceback__
+    while tb is not None:
+        obj = tb.tb_frame.f_locals.get("self")
+        if isinstance(obj, Node) and not any(obj is seen for seen in found):
+            found.append(obj)
+        tb = tb.tb_next
+    return found
+
+
+def _destroy_partial_nodes(exc: BaseException) -> None:
+    """Destroy what a factory that raised had built (its publishers, services, the node) before the context
+    shuts down, as `_cleanup` does for a node that started. Left to the garbage collector at interpreter exit,
+    those entities are destroyed in no particular order after the context, the teardown rclpy's destroy_node
+    avoids ("to work around a possible hang", ros2/build_cop#248). Seen here once: a controller with an unknown
+    `robot` printed its error and did not exit within 60 s (a full test run, 2026-12-17; not reproduced in 105
+    tries since, idle or beside a CPU hog). This teardown was what that exit did differently from a normal one."""
+    for partial in _partial_nodes(exc):
+        try:
+            partial.destroy_node()
+        except Exception:  # noqa: BLE001 - rclpy's own __init__ may have failed before the node existed
+            pass
 
 
 def _cleanup(node: Optional[Node], exe: Any, initialised: bool) -> None:
