@@ -4,9 +4,11 @@ Small populations and generations here; the paper's settings (100 × 90 × 5) ru
 """
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -150,14 +152,19 @@ def test_cluster_of_two_worker_processes_gives_the_local_runs_gains_and_cost():
 
 
 def test_cluster_address_errors_are_one_line_exit_2():
-    """`omx_tuner --cluster` with a bad local:N or an address nobody listens on: one line, exit 2."""
+    """`omx_tuner --cluster` with a bad local:N or an address nobody listens on: one line, exit 2. Dask retries a
+    refused connection for its connect timeout (30 s by default): 2 s here, through Dask's own configuration, which
+    the error line reports."""
     pytest.importorskip("distributed")
+    env = dict(os.environ, DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="2s")
     for address, words in (("local:x", "expected local:N"), ("tcp://127.0.0.1:9", "cannot reach the scheduler")):
+        start = time.monotonic()
         out = subprocess.run([sys.executable, "-m", "omx_control.tuner.cli", "--criterion", "ise", "--population",
                               "4", "--generations", "1", "--quiet", "--cluster", address, "--output",
-                              "/tmp/never_written.yaml"], capture_output=True, text=True, timeout=120)
+                              "/tmp/never_written.yaml"], capture_output=True, text=True, timeout=120, env=env)
         lines = [l for l in out.stderr.splitlines() if l.strip()]
         assert out.returncode == 2 and len(lines) == 1 and words in lines[0], out.stderr
+        print(f"{address}: exit 2 after {time.monotonic() - start:.1f} s: {lines[0]}")
 
 
 def test_ga_same_seed_gives_the_same_gains_and_cost_and_early_abort_changes_nothing():

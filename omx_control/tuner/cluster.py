@@ -99,7 +99,9 @@ def connect(address: str):
         atexit.register(lambda: (client.close(), cluster.close()))
     else:
         try:
-            client = Client(address, timeout=30)
+            # Dask's connect timeout (distributed.comm.timeouts.connect, 30 s unless configured, e.g.
+            # DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=5s): it retries a refused connection until then
+            client = Client(address)
         except (OSError, TimeoutError, ValueError) as exc:
             raise ClusterError(f"--cluster {address}: cannot reach the scheduler ({exc})") from None
         atexit.register(client.close)
