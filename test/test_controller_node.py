@@ -743,3 +743,88 @@ def test_joint_states_with_extra_and_reordered_joints_are_answered(probe, contro
     assert wait_for_log(controller, "joint_states also carry ['gripper_left_joint']: not driven here, ignored", 5.0)
     assert loop_values(probe, lambda v: "gripper_left_joint" in v["ignored_joints"])
     assert controller.stderr.count("not driven here, ignored") == 1
+
+
+# ------------------------------------------------------------------------------ the tick's fast path (issue 11)
+def _state_bytes(position, velocity, effort, stamp_ns, names=NAMES, frame_id=""):
+    from rclpy.serialization import serialize_message
+    msg = joint_state(names, stamp_ns, position=position, velocity=velocity, effort=effort)
+    msg.header.frame_id = frame_id
+    return serialize_message(msg)
+
+
+def test_fast_path_answers_byte_for_byte_as_the_general_path_and_leaves_other_states_to_it():
+    """Issue 11, the tick's cost: `Controller.on_state_bytes` reads a state in the driver's layout in one compiled
+    call (wire.JointStateWire.read_into). Two controllers in this process get the same 400 states (random positions
+    within ±3 rad and velocities within ±10 rad/s, a goal after 100 of them, each state's effort = the torque
+    answered to the one before, so the delay match runs), one through the fast path, one with it switched off:
+    their goal_current and reference bytes are equal, message for message, and so are their delay counts. States
+    the fast path must not read return None there — NaN, inf, |q| > 100 rad, |dq| > 1000 rad/s, the joints in
+    another order, an extra joint, no effort, a frame_id, 4 bytes too many or 1 too few — and the general path
+    answers or refuses them as before (NaN effort is read: only the match uses it, as in the general path)."""
+    import time
+
+    import rclpy
+    from rclpy.serialization import deserialize_message
+
+    from omx_control.nodes.controller import Controller
+    from omx_control.ros.wire import parse
+    rclpy.init(args=["--ros-args", "--params-file", str(GAINS / "paper_ise.yaml"), "-p", "time_slice:=0.0",
+                     "-p", "fallback_gains:=false", "-p", "stale_timeout:=60.0"],
+               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    try:
+        fast, general = Controller(), Controller()
+        general.states.fast = None
+        sent = {}
+        for node in (fast, general):
+            sent[node] = out = []
+            for pub in (node.pub_current, node.pub_reference):
+                pub.publisher.publish = lambda data, out=out, topic=pub.publisher.topic_name: out.append((topic, data))
+        base, now = time.time_ns(), [0]
+        for node in (fast, general):
+            node._now_ns = lambda: now[0]
+        rng = np.random.default_rng(11)
+        effort = np.zeros(4)
+        for k in range(400):
+            stamp = base + k * 1_000_000
+            now[0] = stamp + 300_000
+            data = _state_bytes(rng.uniform(-3, 3, 4), rng.uniform(-10, 10, 4), effort, stamp)
+            if k == 100:
+                for node in (fast, general):
+                    node.on_goal(parse(_state_bytes([0.5, -0.5, 0.3, 0.2], [], [], 0)))
+            for node in (fast, general):
+                node.states._deliver(data)
+            effort = np.array(deserialize_message(sent[general][-1][1], JointState).effort)   # reference: u
+        assert len(sent[fast]) == len(sent[general]) == 800
+        assert sent[fast] == sent[general]
+        assert fast.lags_recent.count == general.lags_recent.count > 10     # 23: saturated commands are alike
+        assert fast.answered_count == general.answered_count == 400
+        # what the fast path leaves to on_joint_states
+        q, dq, e = np.full(4, 0.1), np.zeros(4), np.zeros(4)
+        stamp = base + 400 * 1_000_000
+        now[0] = stamp + 300_000
+        others = {
+            "NaN position": _state_bytes([np.nan, 0, 0, 0], dq, e, stamp),
+            "inf velocity": _state_bytes(q, [0, np.inf, 0, 0], e, stamp),
+            "|q| > 100 rad": _state_bytes([0, 0, 100.5, 0], dq, e, stamp),
+            "|dq| > 1000 rad/s": _state_bytes(q, [0, 0, 0, -1000.5], e, stamp),
+            "another order": _state_bytes(q, dq, e, stamp, names=NAMES[::-1]),
+            "an extra joint": _state_bytes([*q, 0.0], [*dq, 0.0], [*e, 0.0], stamp, names=NAMES + ["gripper"]),
+            "no effort": _state_bytes(q, dq, [], stamp),
+            "a frame_id": _state_bytes(q, dq, e, stamp, frame_id="base"),
+        }
+        good = _state_bytes(q, dq, e, stamp)
+        others["4 bytes more"] = good + bytes(4)
+        others["1 byte less"] = good[:-1]
+        for what, data in others.items():
+            assert fast.on_state_bytes(data) is None, what
+        assert fast.on_state_bytes(_state_bytes(q, dq, [np.nan, 0, 0, 0], stamp)) is True
+        bad_before = fast.bad_states
+        for what, data in others.items():
+            fast.states._deliver(data)
+        # refused by on_joint_states: the non-finite, over-limit and truncated ones; the others are answered
+        assert fast.bad_states - bad_before == 5
+        for node in (fast, general):
+            node.destroy_node()
+    finally:
+        rclpy.shutdown()

@@ -161,12 +161,13 @@ class _FakeHandle:
         return (self.queue.pop(0), None) if self.queue else None
 
 
-def _subscription(callback, newest_only, queue):
+def _subscription(callback, newest_only, queue, fast=None):
     from types import SimpleNamespace
 
     from omx_control.ros import runtime
     sub = object.__new__(runtime.JointStateSubscription)
     sub.wire, sub.callback, sub.newest_only, sub.skipped, sub.taken = JointStateWire(NAMES), callback, newest_only, 0, 0
+    sub.fast = fast
     sub.subscription = SimpleNamespace(handle=_FakeHandle(queue))
     return sub
 
@@ -201,6 +202,55 @@ def test_in_order_mode_delivers_every_waiting_message():
     sub = _subscription(lambda s: got.append(s.sec), False, [_state_bytes(k) for k in (2, 3)])
     sub._on_bytes(_state_bytes(1))
     assert got == [1, 2, 3] and sub.skipped == 0
+
+
+def test_a_fast_reader_answers_first_and_hands_what_it_returns_none_for_to_the_general_path():
+    """subscribe_joint_states(fast=...): its True / False counts as the callback's (newest first, a False one
+    passes to the next older state); None hands that message to read + callback."""
+    got = []
+    wire = JointStateWire(NAMES)
+
+    def fast(data):
+        sec = wire.decode(data).sec
+        if sec == 5:
+            return None                          # e.g. not the driver's layout: the general path's
+        got.append(("fast", sec))
+        return sec != 4                          # 4: bad input
+    sub = _subscription(lambda s: got.append(("general", s.sec)) or s.sec != 5, True,
+                        [_state_bytes(k) for k in (2, 3, 4, 5)], fast)
+    sub._on_bytes(_state_bytes(1))
+    assert got == [("general", 5), ("fast", 4), ("fast", 3)] and sub.skipped == 2
+
+
+@pytest.mark.parametrize("tail", [0, 1, 3])
+def test_read_into_reads_the_fixed_layout_as_decode_does_within_the_limits(tail):
+    """JointStateWire.read_into (the controller's compiled state reader): a message of the layout (padded by up to
+    3 bytes at the end, as a writer may) gives decode's values and stamp, negative seconds too; a value beyond its
+    field's limit, NaN or inf gives False and writes nothing; a negative limit leaves the field unchecked; any other
+    layout gives False."""
+    wire = JointStateWire(NAMES)
+    p, v, e = RNG.standard_normal((3, 4))
+    limits = np.array([10.0, 10.0, -1.0])
+    out, stamp = np.zeros((3, 4)), np.zeros(2, dtype=np.int64)
+    for sec, nanosec in ((1_765_000_000, 123_456_789), (-5, 999_999_999)):
+        data = wire.encode(sec, nanosec, p, v, e) + bytes(tail)
+        assert wire.read_into(data, limits, out, stamp)
+        sample = wire.decode(data)
+        assert np.array_equal(out, np.stack([sample.position, sample.velocity, sample.effort]))
+        assert stamp.tolist() == [sample.sec, sample.nanosec] == [sec, nanosec]
+    out[:] = 7.0
+    for bad in (np.nan, np.inf, -np.inf, 10.5):
+        for field in range(2):
+            values = [p.copy(), v.copy(), e]
+            values[field][2] = bad
+            assert not wire.read_into(wire.encode(1, 2, *values) + bytes(tail), limits, out, stamp)
+    assert (out == 7.0).all()
+    assert wire.read_into(wire.encode(1, 2, p, v, np.array([np.nan, 1e300, 0, 0])), limits, out, stamp)
+    assert np.isnan(out[2, 0]) and out[2, 1] == 1e300
+    data = wire.encode(1, 2, p, v, e)
+    for other in (data + bytes(4), data[:-1], JointStateWire(NAMES[::-1]).encode(1, 2, p, v, e),
+                  JointStateWire(NAMES, ("position", "velocity")).encode(1, 2, p, v), bytearray(data)):
+        assert not wire.read_into(other, limits, out, stamp)
 
 
 # ----------------------------------------------------------------------------------- std_msgs/Float64MultiArray

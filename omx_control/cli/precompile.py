@@ -54,6 +54,12 @@ def precompile(verbose: bool = True) -> float:
     # the controller's command-delay match (omx_control.timing)
     from ..timing import only_match
     only_match(np.full((16, 4), np.inf), np.zeros(4), 1e-9)
+    # the JointState codec's layout test and the controller's compiled state reader (omx_control.ros.wire)
+    from ..ros.wire import JointStateWire
+    wire = JointStateWire(["a", "b"])
+    data = wire.encode(0, 0, np.zeros(2), np.zeros(2), np.zeros(2))
+    wire.decode(data)
+    wire.read_into(data, np.ones(3), np.zeros((3, 2)), np.zeros(2, dtype=np.int64))
     # omx_analyze's MCAP record scanner and bulk decoder (omx_control.bags.mcap_scan)
     from ..bags import mcap_scan
     mcap_scan.warm_up()

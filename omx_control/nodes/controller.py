@@ -257,8 +257,12 @@ class Controller(Node):
                                                       runtime.COMMAND_QOS)
         self.pub_reference = runtime.JointStatePublisher(self, "reference", self.names, FIELDS,
                                                          runtime.COMMAND_QOS)
+        self._state_buf = np.zeros((3, len(self.names)))      # on_state_bytes: position, velocity, effort
+        self._state_stamp = np.zeros(2, dtype=np.int64)
+        self._state_limits = np.array([POSITION_LIMIT, VELOCITY_LIMIT, -1.0])   # effort: not checked (the match)
         self.states = runtime.subscribe_joint_states(self, "joint_states", self.on_joint_states,
-                                                     runtime.NEWEST_QOS, self.names, newest_only=True)
+                                                     runtime.NEWEST_QOS, self.names, newest_only=True,
+                                                     fast=self.on_state_bytes)
         # GOAL_QOS (reliable, volatile) matches volatile publishers (ros2 topic pub, user code)
         # as well as latched ones (omx_goal); read as bytes, size-checked before they are parsed
         runtime.subscribe_joint_states(self, "goal", self.on_goal, runtime.GOAL_QOS, self.names, ("position",))
@@ -355,13 +359,28 @@ class Controller(Node):
         extra = self.order.extra
         if extra and extra is not self._extra_noted:   # JointOrder hands back its cached tuple: one check a tick
             self._note_extra(extra)
-        sec, nanosec = sample.sec, sample.nanosec
+        return self._answer(sample.sec, sample.nanosec, q, dq, sample)
+
+    def on_state_bytes(self, data):
+        """The tick's fast path (the joint_states subscription's `fast`): a state in the layout of the driver's
+        (these joints in this order, all three fields, frame_id "") with every position and velocity within
+        POSITION_LIMIT / VELOCITY_LIMIT is read in one compiled call (`JointStateWire.read_into`, ~1 µs against
+        ~10-25 µs to decode it and order and check both fields) and answered as `on_joint_states` would answer it;
+        anything else (None) goes to `on_joint_states`, which says what is wrong with it."""
+        wire, buf, stamp = self.states.wire, self._state_buf, self._state_stamp
+        if wire is None or not wire.read_into(data, self._state_limits, buf, stamp):
+            return None
+        return self._answer(int(stamp[0]), int(stamp[1]), buf[0].copy(), buf[1].copy(), buf[2])
+
+    def _answer(self, sec, nanosec, q, dq, effort):
+        """Answer one valid state (stamp sec, nanosec; q rad, dq rad/s (n,) in the controller's order; effort: the
+        state's effort (n,), or its Sample to order it from, read only for the delay match)."""
         stamp_ns = sec * 1_000_000_000 + nanosec
         age_ns = self._now_ns() - stamp_ns
         if not self._fresh(q, stamp_ns, age_ns):
             return True
         if self._stamp_count % ECHO_EVERY == 0 and self._stamp_count:
-            self._match_effort(sample, stamp_ns)
+            self._match_effort(effort, stamp_ns)
         t = (stamp_ns - self._epoch_ns) * 1e-9
         qd, dqd, ddqd = self.schedule.sample(t)
         if self.set_point_law is not None and self.set_point_law.handles(dqd):
@@ -396,16 +415,17 @@ class Controller(Node):
         if self._stamp_check:
             self.ages.add(age_ns)
 
-    def _match_effort(self, sample, stamp_ns):
+    def _match_effort(self, effort, stamp_ns):
         """How late do our commands act? A state's effort is the torque in force over the period before it
         (the driver: k_t × present current): the remembered command it equals tells which state that command
         answered, so lag = this stamp − that stamp (one period when a command acts at once). Only exact
         matches count (the simulated ideal servo); quantised, lagging or measured currents give none, and the
-        delay stays unknown (judged as none)."""
-        try:
-            effort = self.order.order_optional(sample.name, sample.effort, field="effort")
-        except JointInputError:
-            return
+        delay stays unknown (judged as none). effort: (n,) in the controller's order, or a Sample to order it from."""
+        if not isinstance(effort, np.ndarray):
+            try:
+                effort = self.order.order_optional(effort.name, effort.effort, field="effort")
+            except JointInputError:
+                return
         if effort is None:
             return
         match = only_match(self._u_ring, effort, ECHO_TOLERANCE)
@@ -429,6 +449,11 @@ class Controller(Node):
             self.pub_forward.serialize(u)
         self._u_ring[0] = u
         self._match_effort(Sample(0, 0, "", self.names, q, zero, u), 0)   # (its lag is not kept)
+        self._match_effort(u.copy(), 0)
+        if self.states.wire is not None:                  # the fast path's reader (loaded from numba's cache here)
+            data = self.states.wire.encode(0, 0, q, zero, zero)
+            self.states.wire.read_into(data, self._state_limits, np.zeros_like(self._state_buf),
+                                       np.zeros_like(self._state_stamp))
         self.lags_recent = DelayHistogram()
         # the first verdict on the rate (scipy's expm and eig, first calls ~10 ms) is paid here, not in the loop
         stability.check_sample_rate(self.robot, q, self.kp, self.kd, 1000.0, law=self.law_name, delay=1.5)

@@ -677,9 +677,11 @@ class JointStateSubscription:
     `skipped` = messages passed over because a newer one was waiting (newest_only), `taken` = messages taken."""
 
     def __init__(self, node: Node, topic: str, callback: Callable[[Sample], Any], qos: QoSProfile,
-                 names: Sequence[str], fields: Sequence[str], newest_only: bool) -> None:
+                 names: Sequence[str], fields: Sequence[str], newest_only: bool,
+                 fast: Optional[Callable[[bytes], Optional[bool]]] = None) -> None:
         self.wire = _wire(names, fields)
         self.callback = callback
+        self.fast = fast
         self.newest_only = bool(newest_only)
         self.skipped = 0
         self.taken = 0
@@ -713,19 +715,28 @@ class JointStateSubscription:
         self.taken += len(batch)
         if not self.newest_only:
             for item in batch:
-                self.callback(self.read(item))
+                self._deliver(item)
             return
         # newest first: a state older than one that could be used is obsolete (answering it is only a delay);
         # an older one is read only when every newer one was bad input
         for index in range(len(batch) - 1, -1, -1):
-            if self.callback(self.read(batch[index])):
+            if self._deliver(batch[index]):
                 self.skipped += index
                 return
+
+    def _deliver(self, data):
+        """The bytes to `fast` (if any), else, or when it returns None, read into a Sample for `callback`."""
+        if self.fast is not None:
+            used = self.fast(data)
+            if used is not None:
+                return used
+        return self.callback(self.read(data))
 
 
 def subscribe_joint_states(node: Node, topic: str, callback: Callable[[Sample], Any], qos: QoSProfile,
                            names: Sequence[str], fields: Sequence[str] = FIELDS, *,
-                           newest_only: bool = False) -> JointStateSubscription:
+                           newest_only: bool = False,
+                           fast: Optional[Callable[[bytes], Optional[bool]]] = None) -> JointStateSubscription:
     """Subscription whose callback gets a `wire.Sample` (stamp, names, float64 arrays) of each JointState.
 
     The bytes are read by `JointStateWire` (fixed offsets for messages with these names and fields, any other
@@ -738,8 +749,12 @@ def subscribe_joint_states(node: Node, topic: str, callback: Callable[[Sample], 
     returns True when it used the sample (answered it, or judged it stale), False for bad input, and then the
     next older one is delivered. The messages passed over are counted in `.skipped` (a realtime controller:
     a command for an obsolete state is a delay).
+
+    fast: called first with each message's bytes; its True / False counts as the callback's, None hands the
+    message to the general path (`read`, then `callback`). E.g. the controller's tick reads its driver's states
+    with `JointStateWire.read_into` (`.wire`) and leaves anything else to `callback`.
     """
-    return JointStateSubscription(node, topic, callback, qos, names, fields, newest_only)
+    return JointStateSubscription(node, topic, callback, qos, names, fields, newest_only, fast)
 
 
 def subscribe_bounded(node: Node, msg_type: type, topic: str, callback: Callable[[Any], None], qos: QoSProfile,

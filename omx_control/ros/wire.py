@@ -32,6 +32,7 @@ from __future__ import annotations
 import struct
 from typing import NamedTuple, Optional, Sequence
 
+import numba as nb
 import numpy as np
 
 __all__ = ["FIELDS", "Float64ArrayWire", "header_sequence_count", "known_representation", "MAX_JOINTS", "MAX_MESSAGE_BYTES", "MAX_NAME_BYTES", "JointStateWire", "OtherRepresentation",
@@ -182,6 +183,53 @@ def check_limits(sample: Sample) -> Optional[str]:
     return None
 
 
+@nb.njit(cache=True, nogil=True)
+def _same_layout(data, expect, mask):
+    """The layout test of `JointStateWire`: `expect`'s size up to 3 bytes more (a writer may pad the end to 4
+    bytes), and every byte where `mask` is set equal to `expect`'s."""
+    size = expect.shape[0]
+    extra = len(data) - size
+    if extra < 0 or extra > 3:
+        return False
+    for i in range(size):
+        if mask[i] and data[i] != expect[i]:
+            return False
+    return True
+
+
+@nb.njit(cache=True, nogil=True)
+def _read_fixed(data, expect, mask, offsets, limits, out, stamp, scratch):
+    """`JointStateWire.read_into`: the layout test, then each field's n float64 (little endian, as this machine)
+    copied at its offset and checked against its limit (NaN fails the comparison), then the stamp."""
+    if not _same_layout(data, expect, mask):
+        return False
+    n = out.shape[1]
+    values = scratch.view(np.float64)
+    for f in range(3):
+        offset = offsets[f]
+        if offset < 0:
+            continue
+        for i in range(8 * n):
+            scratch[i] = data[offset + i]
+        limit = limits[f]
+        for i in range(n):
+            v = values[i]
+            if limit >= 0.0 and not (-limit <= v <= limit):
+                return False
+    for f in range(3):
+        offset = offsets[f]
+        if offset < 0:
+            continue
+        for i in range(8 * n):
+            scratch[i] = data[offset + i]
+        for i in range(n):
+            out[f, i] = values[i]
+    sec = np.int64(data[4]) | (np.int64(data[5]) << 8) | (np.int64(data[6]) << 16) | (np.int64(data[7]) << 24)
+    stamp[0] = sec - (np.int64(1) << 32) if sec >= (np.int64(1) << 31) else sec       # int32
+    stamp[1] = np.int64(data[8]) | (np.int64(data[9]) << 8) | (np.int64(data[10]) << 16) | (np.int64(data[11]) << 24)
+    return True
+
+
 class JointStateWire:
     """Serialized JointStates with the joint names `names` (in this order), frame_id "" and the fields
     `fields` filled (one value per joint), the others empty.
@@ -227,8 +275,17 @@ class JointStateWire:
         self._frame = bytes(buf[12:17])                          # frame_id length 1 + NUL
         self._slots = [(self.offsets[f], self.offsets[f] + 8 * n) for f in self.fields]
         self._views = [self.offsets.get(f) for f in FIELDS]
-        # the encapsulation header, then the counts and names (padding never compared)
-        self._checks = [(0, 2, ENCAPSULATION[:2])] + [(o, o + len(b), b) for o, b in self._checks]
+        # the bytes that identify the layout: the encapsulation header, frame_id "", the counts and names (padding
+        # and values never compared), as the template's bytes and a mask of those to compare
+        checks = [(0, 2, ENCAPSULATION[:2]), (12, 17, self._frame)] + [(o, o + len(b), b) for o, b in self._checks]
+        self._expect = np.frombuffer(bytes(buf), dtype=np.uint8).copy()
+        self._mask = np.zeros(self.size, dtype=np.uint8)
+        for offset, end, expected in checks:
+            assert bytes(buf[offset:end]) == expected
+            self._mask[offset:end] = 1
+        del self._checks
+        self._offsets = np.array([-1 if o is None else o for o in self._views], dtype=np.int64)
+        self._scratch = np.empty(8 * n, dtype=np.uint8)
 
     # ------------------------------------------------------------------------------------------ out
     def encode(self, sec: int, nanosec: int, *values) -> bytes:
@@ -247,15 +304,22 @@ class JointStateWire:
     # ------------------------------------------------------------------------------------------- in
     def decode(self, data) -> Sample:
         """A received message -> Sample (fixed offsets when it has this layout, else `parse`)."""
-        if len(data) - self.size in _TAIL and data[12:17] == self._frame:
-            for offset, end, expected in self._checks:
-                if data[offset:end] != expected:
-                    return parse(data)
+        if type(data) is bytes and _same_layout(data, self._expect, self._mask):
             sec, nanosec = _STAMP.unpack_from(data, 4)
             n, frombuffer = self._n, np.frombuffer
             p, v, e = [_EMPTY if offset is None else frombuffer(data, "<f8", n, offset) for offset in self._views]
             return Sample(sec, nanosec, "", self.names, p, v, e)
         return parse(data)
+
+    def read_into(self, data, limits, out, stamp) -> bool:
+        """A message of exactly this layout with every value within its limit, read in one compiled call (~1 µs):
+        True, its values copied into out (3, n) (rows position, velocity, effort in FIELDS order; a field this
+        layout leaves empty is not written) and (sec, nanosec) into stamp (2,) int64. limits (3,): |value| <= limit
+        per field (NaN and inf fail), a negative limit = not checked. False for anything else, nothing written but
+        scratch: `decode` and the caller's own checks then say what it is (a controller's 1-4 kHz tick reads its
+        driver's states with this and leaves every other message to the general path)."""
+        return type(data) is bytes and _read_fixed(data, self._expect, self._mask, self._offsets, limits, out, stamp,
+                                                   self._scratch)
 
     # ------------------------------------------------------------------------------------------ check
     def verify(self) -> Optional[str]:
