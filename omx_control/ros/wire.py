@@ -204,26 +204,22 @@ def _read_fixed(data, expect, mask, offsets, limits, out, stamp, scratch):
     if not _same_layout(data, expect, mask):
         return False
     n = out.shape[1]
+    for f in range(3):                        # the fields' bytes side by side in scratch (3 n float64)
+        offset = offsets[f]
+        if offset >= 0:
+            for i in range(8 * n):
+                scratch[8 * n * f + i] = data[offset + i]
     values = scratch.view(np.float64)
     for f in range(3):
-        offset = offsets[f]
-        if offset < 0:
-            continue
-        for i in range(8 * n):
-            scratch[i] = data[offset + i]
         limit = limits[f]
-        for i in range(n):
-            v = values[i]
-            if limit >= 0.0 and not (-limit <= v <= limit):
-                return False
+        if offsets[f] >= 0 and limit >= 0.0:
+            for i in range(n):
+                if not -limit <= values[n * f + i] <= limit:
+                    return False
     for f in range(3):
-        offset = offsets[f]
-        if offset < 0:
-            continue
-        for i in range(8 * n):
-            scratch[i] = data[offset + i]
-        for i in range(n):
-            out[f, i] = values[i]
+        if offsets[f] >= 0:
+            for i in range(n):
+                out[f, i] = values[n * f + i]
     sec = np.int64(data[4]) | (np.int64(data[5]) << 8) | (np.int64(data[6]) << 16) | (np.int64(data[7]) << 24)
     stamp[0] = sec - (np.int64(1) << 32) if sec >= (np.int64(1) << 31) else sec       # int32
     stamp[1] = np.int64(data[8]) | (np.int64(data[9]) << 8) | (np.int64(data[10]) << 16) | (np.int64(data[11]) << 24)
@@ -285,7 +281,7 @@ class JointStateWire:
             self._mask[offset:end] = 1
         del self._checks
         self._offsets = np.array([-1 if o is None else o for o in self._views], dtype=np.int64)
-        self._scratch = np.empty(8 * n, dtype=np.uint8)
+        self._scratch = np.empty(3 * 8 * n, dtype=np.uint8)
 
     # ------------------------------------------------------------------------------------------ out
     def encode(self, sec: int, nanosec: int, *values) -> bytes:
