@@ -314,7 +314,7 @@ def _destroy_partial_nodes(exc: BaseException) -> None:
     shuts down, as `_cleanup` does for a node that started. Left to the garbage collector at interpreter exit,
     those entities are destroyed in no particular order after the context, the teardown rclpy's destroy_node
     avoids ("to work around a possible hang", ros2/build_cop#248). Seen here once: a controller with an unknown
-    `robot` printed its error and did not exit within 60 s (a full test run, 2026-12-17; not reproduced in 105
+    `robot` printed its error and did not exit within 60 s (a full test run, 2026-12-17; not reproduced in 117
     tries since, idle or beside a CPU hog). This teardown was what that exit did differently from a normal one."""
     for partial in _partial_nodes(exc):
         try:

@@ -30,6 +30,7 @@ ordinary messages if it fails, e.g. under an rmw with another data representatio
 from __future__ import annotations
 
 import struct
+import sys
 from typing import NamedTuple, Optional, Sequence
 
 import numba as nb
@@ -183,6 +184,9 @@ def check_limits(sample: Sample) -> Optional[str]:
     return None
 
 
+_NATIVE_LE = sys.byteorder == "little"       # _read_fixed reads the CDR_LE doubles in the machine's byte order
+
+
 @nb.njit(cache=True, nogil=True)
 def _same_layout(data, expect, mask):
     """The layout test of `JointStateWire`: `expect`'s size up to 3 bytes more (a writer may pad the end to 4
@@ -200,7 +204,8 @@ def _same_layout(data, expect, mask):
 @nb.njit(cache=True, nogil=True)
 def _read_fixed(data, expect, mask, offsets, limits, out, stamp, scratch):
     """`JointStateWire.read_into`: the layout test, then each field's n float64 (little endian, as this machine)
-    copied at its offset and checked against its limit (NaN fails the comparison), then the stamp."""
+    copied at its offset (read in the machine's byte order: little endian, `_NATIVE_LE`) and checked against its
+    limit (NaN fails the comparison), then the stamp."""
     if not _same_layout(data, expect, mask):
         return False
     n = out.shape[1]
@@ -314,8 +319,8 @@ class JointStateWire:
         per field (NaN and inf fail), a negative limit = not checked. False for anything else, nothing written but
         scratch: `decode` and the caller's own checks then say what it is (a controller's 1-4 kHz tick reads its
         driver's states with this and leaves every other message to the general path)."""
-        return type(data) is bytes and _read_fixed(data, self._expect, self._mask, self._offsets, limits, out, stamp,
-                                                   self._scratch)
+        return _NATIVE_LE and type(data) is bytes and _read_fixed(data, self._expect, self._mask, self._offsets,
+                                                                  limits, out, stamp, self._scratch)
 
     # ------------------------------------------------------------------------------------------ check
     def verify(self) -> Optional[str]:
