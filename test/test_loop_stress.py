@@ -277,7 +277,11 @@ def test_driver_killed_the_controller_stops_and_resumes_bumplessly_with_a_new_dr
         loop.start_driver(["-p", f"initial_positions:={RESTING}"])
         assert loop.controller.wait_for_output("holding the measured position", 60.0, stream="stderr"), loop.logs()
         # the controller answers once its command publisher has matched the new driver (discovery: ~1-2 s)
-        assert loop.probe.wait_until(lambda: np.abs(loop.window(t_new)[3]).max(initial=0.0) > 0.0, 60.0)
+        answered = loop.probe.wait_until(lambda: np.abs(loop.window(t_new)[3]).max(initial=0.0) > 0.0, 60.0)
+        # failed once in a full run (2026-12-17): the controller had resumed and measured its commands in the new
+        # driver's efforts, this observer saw none; which side missed the other is now in the message
+        assert answered, (f"{len(loop.window(t_new)[0])} states of the new driver observed, none with an effort; "
+                          f"driver bus {loop.bus()}; {loop.logs()}")
         t_answered = loop.states[-1][1]
         assert loop.probe.wait_until(lambda: loop.states[-1][1] > t_answered + 1_000_000_000, 30.0)
         _, stamp, q, effort = loop.window(t_new)
