@@ -364,9 +364,10 @@ class Controller(Node):
     def on_state_bytes(self, data):
         """The tick's fast path (the joint_states subscription's `fast`): a state in the layout of the driver's
         (these joints in this order, all three fields, frame_id "") with every position and velocity within
-        POSITION_LIMIT / VELOCITY_LIMIT is read in one compiled call (`JointStateWire.read_into`, ~1 µs against
-        ~10-25 µs to decode it and order and check both fields) and answered as `on_joint_states` would answer it;
-        anything else (None) goes to `on_joint_states`, which says what is wrong with it."""
+        POSITION_LIMIT / VELOCITY_LIMIT is read in one compiled call (`JointStateWire.read_into`: 4.5 % of the
+        callback in a profile here, where decoding it and ordering and checking both fields took ~24 %) and
+        answered as `on_joint_states` would answer it; anything else (None) goes to `on_joint_states`, which says
+        what is wrong with it."""
         wire, buf, stamp = self.states.wire, self._state_buf, self._state_stamp
         if wire is None or not wire.read_into(data, self._state_limits, buf, stamp):
             return None
@@ -452,8 +453,7 @@ class Controller(Node):
         self._match_effort(u.copy(), 0)
         if self.states.wire is not None:                  # the fast path's reader (loaded from numba's cache here)
             data = self.states.wire.encode(0, 0, q, zero, zero)
-            self.states.wire.read_into(data, self._state_limits, np.zeros_like(self._state_buf),
-                                       np.zeros_like(self._state_stamp))
+            self.states.wire.read_into(data, self._state_limits, self._state_buf, self._state_stamp)
         self.lags_recent = DelayHistogram()
         # the first verdict on the rate (scipy's expm and eig, first calls ~10 ms) is paid here, not in the loop
         stability.check_sample_rate(self.robot, q, self.kp, self.kd, 1000.0, law=self.law_name, delay=1.5)

@@ -250,21 +250,23 @@ class JointStateWire:
         buf = bytearray(ENCAPSULATION)
         buf += bytes(8)                                           # stamp
         buf += _U32.pack(1) + b"\x00"                             # frame_id ""
-        self._checks = []                                         # (offset, bytes) that identify the layout
+        # the byte ranges that identify the layout: the encapsulation header, frame_id "", the counts and names
+        # (padding and values are never compared)
+        spans = [(0, 2), (12, 17)]
         buf += bytes(_align(len(buf), 4) - len(buf))
-        self._checks.append((len(buf), _U32.pack(n)))
+        spans.append((len(buf), len(buf) + 4))
         buf += _U32.pack(n)
         for name in self.names:
             buf += bytes(_align(len(buf), 4) - len(buf))
             raw = name.encode()
             span = _U32.pack(len(raw) + 1) + raw + b"\x00"
-            self._checks.append((len(buf), span))
+            spans.append((len(buf), len(buf) + len(span)))
             buf += span
         self.offsets = {}
         for field in FIELDS:
             buf += bytes(_align(len(buf), 4) - len(buf))
             count = n if field in self.fields else 0
-            self._checks.append((len(buf), _U32.pack(count)))
+            spans.append((len(buf), len(buf) + 4))
             buf += _U32.pack(count)
             if count:
                 buf += bytes(_align(len(buf), 8) - len(buf))
@@ -273,18 +275,13 @@ class JointStateWire:
         self.size = len(buf)
         self._template = buf
         self._n = n
-        self._frame = bytes(buf[12:17])                          # frame_id length 1 + NUL
         self._slots = [(self.offsets[f], self.offsets[f] + 8 * n) for f in self.fields]
         self._views = [self.offsets.get(f) for f in FIELDS]
-        # the bytes that identify the layout: the encapsulation header, frame_id "", the counts and names (padding
-        # and values never compared), as the template's bytes and a mask of those to compare
-        checks = [(0, 2, ENCAPSULATION[:2]), (12, 17, self._frame)] + [(o, o + len(b), b) for o, b in self._checks]
+        # the layout test (`_same_layout`): the template's bytes, compared where the mask is set
         self._expect = np.frombuffer(bytes(buf), dtype=np.uint8).copy()
         self._mask = np.zeros(self.size, dtype=np.uint8)
-        for offset, end, expected in checks:
-            assert bytes(buf[offset:end]) == expected
+        for offset, end in spans:
             self._mask[offset:end] = 1
-        del self._checks
         self._offsets = np.array([-1 if o is None else o for o in self._views], dtype=np.int64)
         self._scratch = np.empty(3 * 8 * n, dtype=np.uint8)
 
@@ -313,7 +310,7 @@ class JointStateWire:
         return parse(data)
 
     def read_into(self, data, limits, out, stamp) -> bool:
-        """A message of exactly this layout with every value within its limit, read in one compiled call (~1 µs):
+        """A message of exactly this layout with every value within its limit, read in one compiled call:
         True, its values copied into out (3, n) (rows position, velocity, effort in FIELDS order; a field this
         layout leaves empty is not written) and (sec, nanosec) into stamp (2,) int64. limits (3,): |value| <= limit
         per field (NaN and inf fail), a negative limit = not checked. False for anything else, nothing written but
