@@ -1,12 +1,12 @@
 """`python -m omx_control.cli.precompile`: compile every numba kernel once and store it in numba's cache.
 
 numba compiles the model, plant, servo and tuner kernels on first use and caches them next to the sources; later
-processes load them in ~0.4 s. On an empty cache (a fresh clone) that is ~150 s of CPU on this 2-core machine,
-most of it in two independent parts: the model, laws and plant (~90 s) and the tuner's rollout kernel (~60 s).
-With more than one CPU the second part compiles in a child process beside the first (measured here: 84 s wall
-instead of 153 s). `make` runs this right after installing, and the test session runs it before any node
-starts, so no node spends its start-up compiling (two nodes started together on an empty cache would each
-compile for half a minute).
+processes load them in ~0.4 s. On an empty cache (a fresh clone) that is ~150 s of CPU on this 2-core machine, most
+of it in two independent parts: the model, laws and plant (~90 s) and the tuner's rollout kernel (~60 s). With more
+than one CPU the second part compiles in a child process beside the first (measured here on a fresh clone: 87 s
+wall instead of 153 s). `make` runs this right after installing, and the test session runs it before any node
+starts, so no node spends its start-up compiling (two nodes started together on an empty cache would each compile
+for half a minute).
 
     python -m omx_control.cli.precompile [--jobs N] [--part model|tuner]
 """
@@ -78,8 +78,8 @@ PARTS = {"model": _compile_model, "tuner": _compile_tuner}
 
 def precompile(verbose: bool = True, jobs: int | None = None) -> float:
     """Run every kernel entry point once; returns the wall time in s. jobs: processes to compile in (default
-    min(2, CPUs)); with 2 the tuner part compiles in a child process while this one compiles the model part (a
-    loaded cache makes both parts ~1 s, so a warm call costs about one child start-up, ~1.5 s, unless jobs=1)."""
+    min(2, CPUs)); with 2 the tuner part compiles in a child process while this one compiles the model part. On a
+    filled cache both parts only load (measured here: 2.1 s with the child, 1.8 s with jobs=1)."""
     if jobs is None:
         jobs = min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     start = time.perf_counter()
