@@ -224,6 +224,8 @@ def main():
     held = hold_domain()                # a free id in 1-101, held while the bench runs
     os.environ["ROS_DOMAIN_ID"] = str(held.id)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    from omx_control.ros.transport import configure
+    configure()                         # the nodes' transport (UDPv4) for the bench's own participant too
     import rclpy
 
     logs = Path("/tmp") / f"bench_controller_{os.getpid()}"

@@ -29,6 +29,8 @@ from omx_control.domains import hold_domain  # noqa: E402  (after the path inser
 _DOMAIN = hold_domain()                 # a free id in 1-101, held while the bench runs
 os.environ["ROS_DOMAIN_ID"] = os.environ.get("BENCH_ROS_DOMAIN_ID", str(_DOMAIN.id))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+from omx_control.ros.transport import configure  # noqa: E402
+configure()                             # the nodes' transport (UDPv4) for the bench's own participant too
 
 
 def start(argv):

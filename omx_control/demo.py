@@ -174,6 +174,8 @@ def ros_graph():
         held = hold_domain()
         os.environ["ROS_DOMAIN_ID"] = str(held.id)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from omx_control.ros.transport import configure
+    configure()                       # UDPv4, no shared memory (omx_control/ros/transport.py): the nodes and the demo
     return dict(os.environ, PYTHONUNBUFFERED="1"), held
 
 

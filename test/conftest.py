@@ -3,7 +3,8 @@
 - Session isolation (at import, before any rclpy.init): ``ROS_DOMAIN_ID`` = a free id in [1, 101]
   held (flock) for the session, so concurrent sessions on this host never share one (omx_control/domains.py),
   ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``ROS_LOCALHOST_ONLY``
-  removed. Child processes inherit it (and the PyPI wheels' bootstrap variables, so they skip the
+  removed, then `omx_control.ros.transport.configure` (the same LOCALHOST discovery on UDPv4 only: no
+  shared-memory transport, whose health check stalls a sender ~333 ms when a participant joins). Child processes inherit it (and the PyPI wheels' bootstrap variables, so they skip the
   ~1 s re-exec).
 - ``launch(executable, *args, env=None) -> Proc``: start a console script from the venv's bin/
   (or any path / ``sys.executable``), stdout/stderr to files under tmp_path, own session; every
@@ -49,6 +50,8 @@ def _isolate_ros_graph() -> int:
         os.environ["ROS_DOMAIN_ID"] = str(_SESSION_DOMAIN.id)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
+    from omx_control.ros.transport import configure
+    configure()       # LOCALHOST discovery on UDPv4, no shared memory, as the nodes themselves do
     return int(os.environ["ROS_DOMAIN_ID"])
 
 
@@ -241,7 +244,7 @@ def launch(tmp_path: Path) -> Iterator[Callable[..., Proc]]:
 
     The first argument is a console script on the venv's bin/ (e.g. "omx_driver"), an absolute
     path, or ``sys.executable`` (then the rest is a script and its args, relative to the repo).
-    ``env=`` adds/overrides environment variables. The repo is put on PYTHONPATH, output is
+    ``env=`` adds/overrides environment variables (None removes one). The repo is put on PYTHONPATH, output is
     unbuffered. Every process is stopped at teardown.
     """
     procs: list[Proc] = []
@@ -254,7 +257,11 @@ def launch(tmp_path: Path) -> Iterator[Callable[..., Proc]]:
         full_env["PYTHONUNBUFFERED"] = "1"
         full_env["PYTHONPATH"] = os.pathsep.join(
             [str(REPO)] + [p for p in full_env.get("PYTHONPATH", "").split(os.pathsep) if p])
-        full_env.update(env or {})
+        for key, value in (env or {}).items():
+            if value is None:
+                full_env.pop(key, None)
+            else:
+                full_env[key] = value
         tag = f"{len(procs):02d}_{Path(args[0] if exe == sys.executable and args else exe).stem}"
         proc = Proc([exe, *map(str, args)], tmp_path, full_env, tag)
         procs.append(proc)

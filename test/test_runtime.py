@@ -10,6 +10,7 @@ import subprocess
 import signal
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -192,7 +193,7 @@ def test_signal_right_after_package_import_exits_0_quietly(launch, sig):
 def test_session_domain_is_held_in_1_101_localhost_and_inherited_by_children(launch, ros_domain):
     """Issue 12 item 5: the session's domain is in ROS 2's safe range [1, 101], held (a concurrent session asking
     for one never gets it: 100 draws here, each held while the next is drawn, never return it), and children see
-    it with discovery limited to localhost."""
+    it with discovery limited to localhost (on UDPv4: conftest applies omx_control.ros.transport)."""
     import os
 
     from omx_control.domains import hold_domain, is_held_elsewhere
@@ -212,9 +213,15 @@ def test_session_domain_is_held_in_1_101_localhost_and_inherited_by_children(lau
         for h in held:
             h.release()
     proc = launch(sys.executable, "-c", "import os; print(os.environ['ROS_DOMAIN_ID'], "
-                  "os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'], 'ROS_LOCALHOST_ONLY' in os.environ)")
+                  "os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'], 'ROS_LOCALHOST_ONLY' in os.environ, "
+                  "os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'])")
     assert proc.wait(10) == 0
-    assert proc.stdout.split() == [str(ros_domain), "LOCALHOST", "False"]
+    domain, reach, localhost_only, profile = proc.stdout.split()
+    assert [domain, localhost_only] == [str(ros_domain), "False"]
+    # LOCALHOST as rmw_fastrtps builds it, on UDPv4 only (omx_control/ros/transport.py): rmw leaves the profile be
+    text = Path(profile).read_text()
+    assert reach == "SYSTEM_DEFAULT" and "<address>127.0.0.1</address>" in text and "SHM" not in text
+    assert "<useBuiltinTransports>false</useBuiltinTransports>" in text and "Multicast" not in text
 
 
 def test_params_file_with_integers_for_doubles_is_accepted(launch, probe, tmp_path):

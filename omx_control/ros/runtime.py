@@ -56,6 +56,8 @@ from omx_control.errors import ConfigError
 from omx_control.ros import (  # noqa: E402  (start-up handlers are installed by the package)
     StartupInterrupt, _STARTING, _SPINNING, _STOPPING, _state, install_startup_handlers)
 
+from omx_control.ros import transport  # noqa: E402  (no rclpy: configures DDS before rclpy.init)
+
 # --------------------------------------------------------------------------- rclpy imports
 import rclpy  # noqa: E402
 from builtin_interfaces.msg import Time  # noqa: E402
@@ -178,13 +180,20 @@ def _reason(exc: BaseException, initialised: bool) -> str:
     return text
 
 
+#: What `transport.configure` put in force before rclpy.init (the nodes' diagnostics show it)
+DDS_TRANSPORT = "not configured"
+
+
 def _init_quietly(args: Optional[Sequence[str]]) -> None:
-    """rclpy.init without signal handlers; rcl's own stderr log lines are kept only on success.
+    """rclpy.init without signal handlers, after `transport.configure` (UDPv4, no shared memory); rcl's own
+    stderr log lines are kept only on success.
 
     (rcl logs "[ERROR] ... Failed to parse global arguments" itself before raising; the runner's
     contract is one error line, so fd 2 is captured for the ~1 ms of rcl_init and replayed if OK.)
     """
     import tempfile
+    global DDS_TRANSPORT
+    DDS_TRANSPORT = transport.configure()
     argv = None if args is None else list(args)
     try:
         sys.stderr.flush()

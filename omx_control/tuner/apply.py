@@ -56,6 +56,8 @@ def apply_to_node(node_name: str, kp, kd, task, force: bool = False, timeout_s: 
     from rcl_interfaces.srv import SetParameters
 
     name = node_name if node_name.startswith("/") else "/" + node_name
+    from omx_control.ros.transport import configure
+    configure()                       # UDPv4, as the nodes (omx_control/ros/transport.py)
     rclpy.init()
     node = rclpy.create_node("omx_tuner_apply")
     try:

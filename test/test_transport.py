@@ -1,0 +1,173 @@
+"""omx_control.ros.transport: this package's participants use UDPv4 only (no Fast DDS shared memory).
+
+The reason (module doc): the shared-memory transport's health check of a newly seen participant's port sleeps
+333 ms in the sending process, and the realtime driver's loop stalled for that long when subscribers joined.
+Rules first (pure functions of an environment), then the nodes: the driver started with plain LOCALHOST
+discovery has no shared-memory thread and still serves a subscriber that keeps shared memory on; and
+subscribers joining one by one never stall its loop (bench/bench_transport.py repeats that against shared
+memory in one run).
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from omx_control.ros.transport import LOCALHOST_PEERS_RANGE, TRANSPORT_ENV, configure, localhost_profile
+
+NS = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+
+
+def _configure(env, tmp_path):
+    return configure(env, cwd=tmp_path)
+
+
+def test_localhost_becomes_rmw_localhost_participant_without_shared_memory(tmp_path):
+    """LOCALHOST: a profile like rmw_fastrtps 8.4's LOCALHOST participant (unicast discovery, 127.0.0.1 as initial
+    peer, 32 peers per host), UDPv4 the only transport, and SYSTEM_DEFAULT so rmw adds no transport of its own."""
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert _configure(env, tmp_path) == "UDPv4 (LOCALHOST discovery, no shared memory)"
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+    root = ET.parse(env["FASTRTPS_DEFAULT_PROFILES_FILE"]).getroot()
+    assert [t.text for t in root.findall(".//f:transport_descriptor/f:type", NS)] == ["UDPv4"]
+    assert root.find(".//f:maxInitialPeersRange", NS).text == str(LOCALHOST_PEERS_RANGE) == "32"
+    assert root.find(".//f:useBuiltinTransports", NS).text == "false"
+    assert [a.text for a in root.findall(".//f:initialPeersList//f:address", NS)] == ["127.0.0.1"]
+    assert root.find(".//f:metatrafficMulticastLocatorList", NS) is None          # no multicast discovery
+    assert root.find(".//f:metatrafficUnicastLocatorList/f:locator/f:udpv4", NS) is not None
+    assert root.find(".//f:participant", NS).get("is_default_profile") == "true"
+    # idempotent, also when someone sets LOCALHOST again afterwards (conftest's domain helper does)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    profile = env["FASTRTPS_DEFAULT_PROFILES_FILE"]
+    assert _configure(env, tmp_path).startswith("UDPv4")
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT" and env["FASTRTPS_DEFAULT_PROFILES_FILE"] == profile
+
+
+def test_localhost_static_peers_are_initial_peers_after_localhost(tmp_path):
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": "192.168.7.3; 10.0.0.9"}
+    _configure(env, tmp_path)
+    root = ET.parse(env["FASTRTPS_DEFAULT_PROFILES_FILE"]).getroot()
+    assert [a.text for a in root.findall(".//f:initialPeersList//f:address", NS)] == \
+        ["127.0.0.1", "192.168.7.3", "10.0.0.9"]
+    assert localhost_profile(["127.0.0.1"]) != localhost_profile(["127.0.0.1", "10.0.0.9"])
+
+
+@pytest.mark.parametrize("reach", ["", "SUBNET", "SYSTEM_DEFAULT"])
+def test_subnet_and_default_ranges_keep_discovery_and_drop_shared_memory(tmp_path, reach):
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": reach} if reach else {}
+    assert _configure(env, tmp_path) == "UDPv4 (no shared memory)"
+    assert env["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4"
+    assert env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "") == reach and "FASTRTPS_DEFAULT_PROFILES_FILE" not in env
+    assert _configure(env, tmp_path) == "UDPv4 (no shared memory)"          # a child of ours: the same
+
+
+@pytest.mark.parametrize("env, why", [
+    ({TRANSPORT_ENV: "middleware", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}, "OMX_DDS_TRANSPORT=middleware"),
+    ({"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}, "RMW_IMPLEMENTATION=rmw_cyclonedds_cpp"),
+    ({"FASTRTPS_DEFAULT_PROFILES_FILE": "/etc/my.xml"}, "FASTRTPS_DEFAULT_PROFILES_FILE set"),
+    ({"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/my.xml"}, "FASTDDS_DEFAULT_PROFILES_FILE set"),
+    ({"FASTDDS_BUILTIN_TRANSPORTS": "SHM"}, "FASTDDS_BUILTIN_TRANSPORTS=SHM"),
+    ({"ROS_LOCALHOST_ONLY": "1"}, "ROS_LOCALHOST_ONLY=1"),
+    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}, "discovery OFF"),
+    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": "no-such-host.invalid"}, "did not resolve"),
+    ({TRANSPORT_ENV: "shm"}, "unknown"),
+])
+def test_a_users_own_middleware_choice_is_left_alone(tmp_path, env, why):
+    before = dict(env)
+    said = _configure(env, tmp_path)
+    assert said.startswith("middleware default (") and why in said
+    assert env == before
+
+
+def test_a_profile_file_in_the_working_directory_is_left_alone(tmp_path):
+    (tmp_path / "DEFAULT_FASTRTPS_PROFILES.xml").write_text("<profiles/>")
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert "DEFAULT_FASTRTPS_PROFILES.xml" in _configure(env, tmp_path)
+    assert env == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+
+
+# ---------------------------------------------------------------------------------------------- the nodes
+PLAIN_LOCALHOST = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "FASTRTPS_DEFAULT_PROFILES_FILE": None}
+"""The session's graph as a user sets it (conftest configured this process): LOCALHOST, no profile file."""
+
+
+def _plain_localhost_env():
+    env = dict(os.environ, PYTHONUNBUFFERED="1", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+    return env
+
+
+def _thread_names(pid):
+    return sorted({Path(f"/proc/{pid}/task/{t}/comm").read_text().strip() for t in os.listdir(f"/proc/{pid}/task")})
+
+
+SHM_SUBSCRIBER = r"""
+import sys, time, rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+rclpy.init(); node = rclpy.create_node("shm_subscriber")
+got = []
+node.create_subscription(JointState, "joint_states", lambda m: got.append(1),
+                         QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+end = time.monotonic() + float(sys.argv[1])
+while time.monotonic() < end and len(got) < int(sys.argv[2]):
+    rclpy.spin_once(node, timeout_sec=0.05)
+print(len(got), sorted({open(f"/proc/self/task/{t}/comm").read().strip() for t in __import__("os").listdir("/proc/self/task")}))
+"""
+
+
+def test_driver_on_plain_localhost_has_no_shared_memory_and_serves_a_shared_memory_subscriber(launch, tmp_path):
+    """The driver started with LOCALHOST and no profile configures itself (no dds.shm.* thread), and a subscriber
+    that keeps rmw's LOCALHOST transports (shared memory + UDP) still receives its states (over UDP)."""
+    driver = launch("omx_driver", "--ros-args", "--params-file", str(Path(__file__).parents[1] / "config" /
+                                                                   "driver.yaml"), env=PLAIN_LOCALHOST)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not any(n.startswith("dds.udp") for n in _thread_names(driver.pid)):
+        time.sleep(0.2)
+    names = _thread_names(driver.pid)
+    assert any(n.startswith("dds.udp") for n in names) and not any(n.startswith("dds.shm") for n in names), names
+    out = subprocess.run([sys.executable, "-c", SHM_SUBSCRIBER, "30", "200"], env=_plain_localhost_env(), capture_output=True,
+                         text=True, timeout=90)
+    count, threads = out.stdout.split(" ", 1)
+    assert "dds.shm" in threads                      # the subscriber did keep shared memory
+    assert int(count) >= 200, out.stderr
+    assert driver.stop() == 0
+
+
+def test_subscribers_joining_do_not_stall_the_realtime_driver(tmp_path):
+    """Twelve subscribers (rmw's LOCALHOST transports: shared memory on) join the realtime driver one after another:
+    its loop misses no run of periods (skipped periods, the driver's own count, stay < 20; with every participant of
+    ours on shared memory, one stall skipped 150-345 of them in 4 of 9 such runs here) and this process's probe
+    gets the states without a gap > 50 ms (on shared memory an observer's gap was 333 ms in 2 of 4 rounds of
+    bench/bench_transport.py)."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from helpers.loop_harness import RealtimeLoop
+
+    loop = RealtimeLoop(tmp_path / "loop", start_controller=False)
+    try:
+        assert loop.probe.wait_until(lambda: len(loop.states) > 500 and loop.bus(), 60), loop.logs()
+        assert loop.bus()["dds_transport"] == "UDPv4 (LOCALHOST discovery, no shared memory)"   # diagnostics say
+        before = int(loop.bus()["skipped_periods"])
+        t0 = loop.now_ns()
+        env = _plain_localhost_env()               # plain rclpy: rmw's LOCALHOST transports, shared memory on
+        counts = []
+        for _ in range(12):
+            out = subprocess.run([sys.executable, "-c", SHM_SUBSCRIBER, "1.2", "100000"], env=env,
+                                 capture_output=True, text=True, timeout=90)
+            counts.append(int(out.stdout.split(" ", 1)[0]))
+            time.sleep(0.3)
+        t1 = loop.now_ns()
+        after = int(loop.fresh_bus(t1)["skipped_periods"])
+        arrival, _, _, _ = loop.window(t0, t1)
+        gaps_ms = (arrival[1:] - arrival[:-1]) * 1e-6
+    finally:
+        codes = loop.stop()
+    assert max(counts) > 0                           # the joiners did hear the driver
+    assert after - before < 20, (before, after)
+    assert gaps_ms.max() < 50.0, sorted(gaps_ms)[-3:]
+    assert codes[-1] == 0
