@@ -4,15 +4,15 @@ Why. Fast DDS's shared-memory transport (on by default, and always on with
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` in rmw_fastrtps 8.4) runs a health check the first time a
 participant sends to another participant's port (`SharedMemGlobal::open_port` → `Port::healthy_check`): when
 that port's listener has waited idle since the watchdog last verified it, the check sleeps the port's
-``healthy_check_timeout_ms / 3`` = 333 ms (up to three times) while holding the transport's locks. Every thread
-of the sender that sends over shared memory meanwhile waits on a futex. Measured here with the realtime driver
-alone at 1 kHz and 12 short-lived subscribers joining one after another (bench/bench_transport.py): on shared
-memory the driver's loop stalled for 150-345 ms (that many sample periods missed) in 4 of 9 such runs — a user
-starting ``ros2 topic echo joint_states`` could stop the servo loop for a third of a second, and the bus
-watchdog cuts the current after 100 ms. On UDPv4 it stalled in none of 7 runs (84 subscribers); the loop's
-answer latency was 0.45 ms p50 against 0.41 ms on shared memory (5 start-ups each). The same 333 ms can still
-stall a subscriber that keeps shared memory on (its own sends to a newcomer); this package's observers (the
-recorder, the demo, the tests' probes) use UDPv4 too.
+``healthy_check_timeout_ms / 3`` = 333 ms (until 1 s has passed) inside open_port, under the port's named mutex;
+the driver's main thread, publishing, sat in one futex wait for 329 ms then. Measured here (README "DDS transport"):
+with every participant of ours on shared memory, 12 subscribers joining the realtime driver one after another
+stalled its 1 kHz loop for 150-345 sample periods in 4 of 9 runs — a user starting ``ros2 topic echo
+joint_states`` could stop the servo loop for a third of a second, and the bus watchdog cuts the current after
+100 ms — and in bench/bench_transport.py an observer lost 333-335 ms of states in 3 of 8 rounds; on UDPv4 in
+none of 8 (longest gap 6.6 ms), with the same loop latency (p50 0.54 against 0.53 ms). A subscriber that keeps
+shared memory can still stall itself (its own sends to a newcomer); this package's observers (the recorder, the
+demo, the tests' probes) use UDPv4 too.
 
 What `configure` does to this process's environment (children inherit it), unless
 ``OMX_DDS_TRANSPORT=middleware`` or the user already chose (a Fast DDS profile file in

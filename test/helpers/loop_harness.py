@@ -99,11 +99,10 @@ class RealtimeLoop:
     """Driver + controller as a user starts them, and a probe watching from outside."""
 
     def __init__(self, workdir: Path, driver_args=(), controller_args=(), controller_delay=0.5,
-                 start_controller=True, observe="every", node_env=None):
+                 start_controller=True, observe="every"):
         """observe: "every" state as it arrives (state ages), or "sampled": the newest state every 10 ms
         (keep-last 1; hold deviations), which loads the 2-core machine less (a 1 kHz observer measured here
-        roughly doubled the loop's unanswered samples). Both read joint_states best effort. node_env: environment
-        changes for the driver and the controller (None removes a variable), e.g. the DDS transport."""
+        roughly doubled the loop's unanswered samples). Both read joint_states best effort."""
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.procs: list[Proc] = []
@@ -111,7 +110,6 @@ class RealtimeLoop:
         if observe not in ("every", "sampled"):
             raise ValueError(f"observe {observe!r}: expected 'every' or 'sampled'")
         self.observe = observe
-        self.node_env = dict(node_env or {})
         self.probe = Probe("loop_probe", executor="events") if observe == "every" else \
             Probe("loop_probe", poll_period=0.01)
         try:
@@ -158,11 +156,6 @@ class RealtimeLoop:
 
     def _launch(self, tag, argv):
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        for key, value in self.node_env.items():
-            if value is None:
-                env.pop(key, None)
-            else:
-                env[key] = value
         proc = Proc([str(a) for a in argv], self.workdir, env, f"{len(self.procs):02d}_{tag}")
         self.procs.append(proc)
         return proc
