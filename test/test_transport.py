@@ -84,6 +84,14 @@ def test_a_users_own_middleware_choice_is_left_alone(tmp_path, env, why):
     assert env == before
 
 
+def test_an_unwritable_temp_dir_leaves_the_middleware_default(tmp_path, monkeypatch):
+    import tempfile
+    monkeypatch.setattr(tempfile, "gettempdir", lambda: str(tmp_path / "missing"))
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert _configure(env, tmp_path).startswith("middleware default (profile not written: ")
+    assert env == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+
+
 def test_a_profile_file_in_the_working_directory_is_left_alone(tmp_path):
     (tmp_path / "DEFAULT_FASTRTPS_PROFILES.xml").write_text("<profiles/>")
     env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}

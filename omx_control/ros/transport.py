@@ -80,9 +80,10 @@ def localhost_profile(peer_addresses) -> str:
 
 
 def _profile_path(text: str) -> Path:
-    """The profile written once per content under the temp dir (read by Fast DDS when a participant is made)."""
+    """The profile written once per user and content under the temp dir (read by Fast DDS when a participant is
+    made). OSError when it cannot be written."""
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
-    path = Path(tempfile.gettempdir()) / f"{_PROFILE_PREFIX}{digest}.xml"
+    path = Path(tempfile.gettempdir()) / f"{_PROFILE_PREFIX}{os.getuid()}_{digest}.xml"
     if not path.is_file() or path.read_text() != text:
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(text)
@@ -139,7 +140,11 @@ def configure(environ: Optional[MutableMapping[str, str]] = None, cwd: Optional[
         peers = _static_peers(env)
         if peers is None:
             return "middleware default (a ROS_STATIC_PEERS name did not resolve)"
-        env[_USER_PROFILE_ENV[0]] = str(_profile_path(localhost_profile(["127.0.0.1", *peers])))
+        try:
+            profile = _profile_path(localhost_profile(["127.0.0.1", *peers]))
+        except OSError as exc:
+            return f"middleware default (profile not written: {exc})"
+        env[_USER_PROFILE_ENV[0]] = str(profile)
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
         return "UDPv4 (LOCALHOST discovery, no shared memory)"
     if reach in ("", "SUBNET", "SYSTEM_DEFAULT"):
