@@ -150,7 +150,7 @@ def test_driver_on_plain_localhost_has_no_shared_memory_and_serves_a_shared_memo
 def test_subscribers_joining_do_not_stall_the_realtime_driver(tmp_path):
     """Twelve subscribers (rmw's LOCALHOST transports: shared memory on) join the realtime driver one after another:
     its loop never stops for the shared-memory health check's 333 ms — this process's probe gets the states with
-    no gap of 200 ms or more. With every participant of ours on shared memory one stall skipped 151-345 periods in
+    no gap of 200 ms or more. With every participant of ours on shared memory one stall skipped 151-344 periods in
     4 of 9 such runs here, and an observer's gap was 333-335 ms in 3 of 8 rounds of bench/bench_transport.py."""
     sys.path.insert(0, str(Path(__file__).parent))
     from helpers.loop_harness import RealtimeLoop
@@ -175,7 +175,7 @@ def test_subscribers_joining_do_not_stall_the_realtime_driver(tmp_path):
     finally:
         codes = loop.stop()
     assert max(counts) > 0                           # the joiners did hear the driver
-    # the stall is one block of ~333 ms (151-345 periods skipped); a loaded host adds many short ones (95 periods
+    # the stall is one block of ~333 ms (151-344 periods skipped); a loaded host adds many short ones (95 periods
     # in all over the 12 joiners in one CI run on UDPv4), so the longest gap is the check
     assert gaps_ms.max() < 200.0, (sorted(gaps_ms)[-3:], "skipped periods", after - before)
     assert codes[-1] == 0

@@ -7,7 +7,7 @@ that port's listener has waited idle since the watchdog last verified it, the ch
 ``healthy_check_timeout_ms / 3`` = 333 ms (until 1 s has passed) inside open_port, under the port's named mutex;
 the driver's main thread, publishing, sat in one futex wait for 329 ms then. Measured here (README "DDS transport"):
 with every participant of ours on shared memory, 12 subscribers joining the realtime driver one after another
-stalled its 1 kHz loop for 150-345 sample periods in 4 of 9 runs — a user starting ``ros2 topic echo
+stalled its 1 kHz loop for 151-344 sample periods in 4 of 9 runs — a user starting ``ros2 topic echo
 joint_states`` could stop the servo loop for a third of a second, and the bus watchdog cuts the current after
 100 ms — and in bench/bench_transport.py an observer lost 333-335 ms of states in 3 of 8 rounds; on UDPv4 in
 none of 8 (longest gap 6.6 ms), with the same loop latency (p50 0.54 against 0.53 ms). A subscriber that keeps
