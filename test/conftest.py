@@ -58,6 +58,16 @@ def _isolate_ros_graph() -> int:
 _isolate_ros_graph()   # at import: before any test module can call rclpy.init
 
 
+def apply_env_changes(env: dict, changes) -> dict:
+    """`env` with `changes` applied in place (a value None removes the variable); returns `env`."""
+    for key, value in changes.items():
+        if value is None:
+            env.pop(key, None)
+        else:
+            env[key] = value
+    return env
+
+
 def pytest_configure(config: pytest.Config) -> None:
     # lark (pulled in by the ROS message tooling) imports the deprecated sre_parse: not ours
     config.addinivalue_line("filterwarnings", "ignore:module 'sre_:DeprecationWarning")
@@ -257,11 +267,7 @@ def launch(tmp_path: Path) -> Iterator[Callable[..., Proc]]:
         full_env["PYTHONUNBUFFERED"] = "1"
         full_env["PYTHONPATH"] = os.pathsep.join(
             [str(REPO)] + [p for p in full_env.get("PYTHONPATH", "").split(os.pathsep) if p])
-        for key, value in (env or {}).items():
-            if value is None:
-                full_env.pop(key, None)
-            else:
-                full_env[key] = value
+        apply_env_changes(full_env, env or {})
         tag = f"{len(procs):02d}_{Path(args[0] if exe == sys.executable and args else exe).stem}"
         proc = Proc([exe, *map(str, args)], tmp_path, full_env, tag)
         procs.append(proc)

@@ -10,15 +10,16 @@ memory in one run).
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
 
-from omx_control.ros.transport import LOCALHOST_PEERS_RANGE, TRANSPORT_ENV, configure, localhost_profile
+from helpers.joiners import OUTSIDE_TOOL_ENV, join, subscribe
+from helpers.loop_harness import RealtimeLoop
+from omx_control.ros.transport import (LOCALHOST_PEERS_RANGE, TRANSPORT_ENV, UDPV4, UDPV4_LOCALHOST, configure,
+                                       localhost_profile)
 
 NS = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 
@@ -31,7 +32,7 @@ def test_localhost_becomes_rmw_localhost_participant_without_shared_memory(tmp_p
     """LOCALHOST: a profile like rmw_fastrtps 8.4's LOCALHOST participant (unicast discovery, 127.0.0.1 as initial
     peer, 32 peers per host), UDPv4 the only transport, and SYSTEM_DEFAULT so rmw adds no transport of its own."""
     env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    assert _configure(env, tmp_path) == "UDPv4 (LOCALHOST discovery, no shared memory)"
+    assert _configure(env, tmp_path) == UDPV4_LOCALHOST == "UDPv4 (LOCALHOST discovery, no shared memory)"
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
     root = ET.parse(env["FASTRTPS_DEFAULT_PROFILES_FILE"]).getroot()
     assert [t.text for t in root.findall(".//f:transport_descriptor/f:type", NS)] == ["UDPv4"]
@@ -60,10 +61,10 @@ def test_localhost_static_peers_are_initial_peers_after_localhost(tmp_path):
 @pytest.mark.parametrize("reach", ["", "SUBNET", "SYSTEM_DEFAULT"])
 def test_subnet_and_default_ranges_keep_discovery_and_drop_shared_memory(tmp_path, reach):
     env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": reach} if reach else {}
-    assert _configure(env, tmp_path) == "UDPv4 (no shared memory)"
+    assert _configure(env, tmp_path) == UDPV4 == "UDPv4 (no shared memory)"
     assert env["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4"
     assert env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "") == reach and "FASTRTPS_DEFAULT_PROFILES_FILE" not in env
-    assert _configure(env, tmp_path) == "UDPv4 (no shared memory)"          # a child of ours: the same
+    assert _configure(env, tmp_path) == UDPV4                                # a child of ours: the same
 
 
 @pytest.mark.parametrize("env, why", [
@@ -100,50 +101,23 @@ def test_a_profile_file_in_the_working_directory_is_left_alone(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------- the nodes
-PLAIN_LOCALHOST = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "FASTRTPS_DEFAULT_PROFILES_FILE": None}
-"""The session's graph as a user sets it (conftest configured this process): LOCALHOST, no profile file."""
-
-
-def _plain_localhost_env():
-    env = dict(os.environ, PYTHONUNBUFFERED="1", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
-    return env
-
-
 def _thread_names(pid):
     return sorted({Path(f"/proc/{pid}/task/{t}/comm").read_text().strip() for t in os.listdir(f"/proc/{pid}/task")})
 
 
-SHM_SUBSCRIBER = r"""
-import sys, time, rclpy
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
-rclpy.init(); node = rclpy.create_node("shm_subscriber")
-got = []
-node.create_subscription(JointState, "joint_states", lambda m: got.append(1),
-                         QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
-end = time.monotonic() + float(sys.argv[1])
-while time.monotonic() < end and len(got) < int(sys.argv[2]):
-    rclpy.spin_once(node, timeout_sec=0.05)
-print(len(got), sorted({open(f"/proc/self/task/{t}/comm").read().strip() for t in __import__("os").listdir("/proc/self/task")}))
-"""
-
-
 def test_driver_on_plain_localhost_has_no_shared_memory_and_serves_a_shared_memory_subscriber(launch, tmp_path):
-    """The driver started with LOCALHOST and no profile configures itself (no dds.shm.* thread), and a subscriber
+    """The driver started as an outside tool would be (LOCALHOST, no profile) configures itself (no dds.shm.* thread), and a subscriber
     that keeps rmw's LOCALHOST transports (shared memory + UDP) still receives its states (over UDP)."""
     driver = launch("omx_driver", "--ros-args", "--params-file", str(Path(__file__).parents[1] / "config" /
-                                                                   "driver.yaml"), env=PLAIN_LOCALHOST)
+                                                                   "driver.yaml"), env=OUTSIDE_TOOL_ENV)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not any(n.startswith("dds.udp") for n in _thread_names(driver.pid)):
         time.sleep(0.2)
     names = _thread_names(driver.pid)
     assert any(n.startswith("dds.udp") for n in names) and not any(n.startswith("dds.shm") for n in names), names
-    out = subprocess.run([sys.executable, "-c", SHM_SUBSCRIBER, "30", "200"], env=_plain_localhost_env(), capture_output=True,
-                         text=True, timeout=90)
-    count, threads = out.stdout.split(" ", 1)
-    assert "dds.shm" in threads                      # the subscriber did keep shared memory
-    assert int(count) >= 200, out.stderr
+    count, threads = subscribe(life_s=30, enough=200)
+    assert any(n.startswith("dds.shm") for n in threads), threads   # the subscriber did keep shared memory
+    assert count >= 200
     assert driver.stop() == 0
 
 
@@ -152,22 +126,13 @@ def test_subscribers_joining_do_not_stall_the_realtime_driver(tmp_path):
     its loop never stops for the shared-memory health check's 333 ms — this process's probe gets the states with
     no gap of 200 ms or more. With every participant of ours on shared memory one stall skipped 151-344 periods in
     4 of 9 such runs here, and an observer's gap was 333-335 ms in 3 of 8 rounds of bench/bench_transport.py."""
-    sys.path.insert(0, str(Path(__file__).parent))
-    from helpers.loop_harness import RealtimeLoop
-
     loop = RealtimeLoop(tmp_path / "loop", start_controller=False)
     try:
         assert loop.probe.wait_until(lambda: len(loop.states) > 500 and loop.bus(), 60), loop.logs()
-        assert loop.bus()["dds_transport"] == "UDPv4 (LOCALHOST discovery, no shared memory)"   # diagnostics say
+        assert loop.bus()["dds_transport"] == UDPV4_LOCALHOST                    # the diagnostics say
         before = int(loop.bus()["skipped_periods"])
         t0 = loop.now_ns()
-        env = _plain_localhost_env()               # plain rclpy: rmw's LOCALHOST transports, shared memory on
-        counts = []
-        for _ in range(12):
-            out = subprocess.run([sys.executable, "-c", SHM_SUBSCRIBER, "1.2", "100000"], env=env,
-                                 capture_output=True, text=True, timeout=90)
-            counts.append(int(out.stdout.split(" ", 1)[0]))
-            time.sleep(0.3)
+        counts = join(12)                           # plain rclpy: rmw's LOCALHOST transports, shared memory on
         t1 = loop.now_ns()
         after = int(loop.fresh_bus(t1)["skipped_periods"])
         arrival, _, _, _ = loop.window(t0, t1)

@@ -35,12 +35,15 @@ import tempfile
 from pathlib import Path
 from typing import MutableMapping, Optional
 
-__all__ = ["TRANSPORT_ENV", "configure", "localhost_profile"]
+__all__ = ["TRANSPORT_ENV", "UDPV4", "UDPV4_LOCALHOST", "configure", "localhost_profile"]
 
 #: "udp" (default): UDPv4 only; "middleware": leave Fast DDS as configured (shared memory included)
 TRANSPORT_ENV = "OMX_DDS_TRANSPORT"
 _USER_PROFILE_ENV = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 _FASTRTPS_RMWS = ("", "rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
+#: what `configure` returns when it put UDPv4 in force (the nodes' `dds_transport` diagnostics)
+UDPV4 = "UDPv4 (no shared memory)"
+UDPV4_LOCALHOST = "UDPv4 (LOCALHOST discovery, no shared memory)"
 _PROFILE_PREFIX = "omx_fastdds_udpv4_"       # the profile files `configure` writes (and recognises)
 #: rmw_fastrtps' LOCALHOST range: UDP initial peers per host (its udp_transport->maxInitialPeersRange)
 LOCALHOST_PEERS_RANGE = 32
@@ -108,7 +111,7 @@ def _static_peers(environ) -> Optional[list]:
 def configure(environ: Optional[MutableMapping[str, str]] = None, cwd: Optional[Path] = None) -> str:
     """Make the participants this process creates from now on use UDPv4 only (see the module doc). Changes
     `environ` (default os.environ); returns what is in force, for diagnostics, e.g. "UDPv4 (LOCALHOST
-    discovery, no shared memory)" or "middleware default (OMX_DDS_TRANSPORT=middleware)"."""
+    discovery, no shared memory)" (UDPV4_LOCALHOST) or "middleware default (OMX_DDS_TRANSPORT=middleware)"."""
     env = os.environ if environ is None else environ
     choice = env.get(TRANSPORT_ENV, "udp").strip().lower() or "udp"
     if choice == "middleware":
@@ -123,12 +126,12 @@ def configure(environ: Optional[MutableMapping[str, str]] = None, cwd: Optional[
             if not Path(env[name]).name.startswith(_PROFILE_PREFIX):
                 return f"middleware default ({name} set)"
             if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip() == "LOCALHOST":
-                env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"   # set to LOCALHOST again since
-            return "UDPv4 (LOCALHOST discovery, no shared memory)"
+                env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"   # ours, but LOCALHOST was set again
+            return UDPV4_LOCALHOST
     if (Path.cwd() if cwd is None else cwd).joinpath("DEFAULT_FASTRTPS_PROFILES.xml").is_file():
         return "middleware default (./DEFAULT_FASTRTPS_PROFILES.xml)"
     if env.get("FASTDDS_BUILTIN_TRANSPORTS") == "UDPv4":
-        return "UDPv4 (no shared memory)"
+        return UDPV4
     if env.get("FASTDDS_BUILTIN_TRANSPORTS"):
         return f"middleware default (FASTDDS_BUILTIN_TRANSPORTS={env['FASTDDS_BUILTIN_TRANSPORTS']})"
     if env.get("ROS_LOCALHOST_ONLY", "") == "1":
@@ -146,8 +149,8 @@ def configure(environ: Optional[MutableMapping[str, str]] = None, cwd: Optional[
             return f"middleware default (profile not written: {exc})"
         env[_USER_PROFILE_ENV[0]] = str(profile)
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
-        return "UDPv4 (LOCALHOST discovery, no shared memory)"
+        return UDPV4_LOCALHOST
     if reach in ("", "SUBNET", "SYSTEM_DEFAULT"):
         env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
-        return "UDPv4 (no shared memory)"
+        return UDPV4
     return f"middleware default (ROS_AUTOMATIC_DISCOVERY_RANGE={reach!r})"
