@@ -9,7 +9,9 @@ the bench's probe, an observer process (SCHED_FIFO 20), the driver, the controll
 UDPv4). Joiners: the realtime driver alone (config/driver.yaml, 1 kHz), then `--joiners` plain rclpy
 subscribers (outside tools: rmw's LOCALHOST, shared memory on, in both variants), one after another, each
 living 1.2 s. Prints the driver's skipped periods (its own count of sample periods it could not serve), the
-observer's longest gap between states, and the rounds with a stall (skipped >= 100 or a gap >= 100 ms).
+observer's longest gap between states, and the rounds with a stall: a gap >= 100 ms (the stall is one block of
+~333 ms; skipped periods also add up from many short delays on a loaded host: 198 in a UDPv4 round whose
+longest gap was 23.6 ms).
 Variants alternate within a round, so both see the same machine.
 Loop: `--loops` start-ups of driver + controller per variant, alternating: the answered fraction and answer
 latency p50 / p99 over 3 s, 2 s after "ready", from the driver's diagnostics. No asserts.
@@ -67,38 +69,22 @@ while not stop[0]:
 np.save(sys.argv[1], log[:n[0]])
 """
 
-JOINER = r"""
-import sys, time, rclpy
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
-rclpy.init(); node = rclpy.create_node("transport_joiner")
-node.create_subscription(JointState, "joint_states", lambda m: None,
-                         QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
-end = time.monotonic() + float(sys.argv[1])
-while time.monotonic() < end:
-    rclpy.spin_once(node, timeout_sec=0.05)
-"""
-
-
 def joiners_round(joiners, workdir):
     """(In a variant's child.) One driver, one observer, `joiners` subscribers joining: (skipped periods, longest
     observer gap ms)."""
+    from helpers.joiners import join
     from helpers.loop_harness import RealtimeLoop   # conftest: this process's ROS domain and the variant's transport
     workdir.mkdir(parents=True, exist_ok=True)
     loop = RealtimeLoop(workdir, start_controller=False, observe="sampled")
     out = workdir / "observer.npy"
     observer = subprocess.Popen([sys.executable, "-c", OBSERVER, str(out)], stdout=subprocess.PIPE, text=True)
-    joiner_env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    joiner_env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
     try:
         observer.stdout.readline()
         assert loop.probe.wait_until(lambda: bool(loop.bus()), 60), loop.logs()
         time.sleep(2.0)
         before = int(loop.bus()["skipped_periods"])
         t0 = time.time_ns()
-        for _ in range(joiners):
-            subprocess.run([sys.executable, "-c", JOINER, "1.2"], env=joiner_env, capture_output=True, timeout=90)
-            time.sleep(0.3)
+        join(joiners)                               # outside tools: rmw's LOCALHOST, shared memory on
         time.sleep(1.0)
         after = int(loop.fresh_bus(time.time_ns())["skipped_periods"])
     finally:
@@ -175,7 +161,7 @@ def main():
         rows = np.array(joins[transport], float)
         line = f"  {transport:6s}:"
         if len(rows):
-            stalls = int(((rows[:, 0] >= 100) | (rows[:, 1] >= 100)).sum())
+            stalls = int((rows[:, 1] >= 100).sum())
             line += (f" joiner rounds with a stall {stalls} of {len(rows)} ({args.joiners * len(rows)} "
                      f"subscribers); skipped periods max {int(rows[:, 0].max())}, longest gap {rows[:, 1].max():.1f} ms")
         if loops[transport]:
