@@ -220,12 +220,8 @@ def main():
         args.time_slice = TIME_SLICE_S
     os.environ["BENCH_TIME_SLICE"] = str(args.time_slice)       # the echo node's (it runs this file)
 
-    from omx_control.domains import hold_domain
-    held = hold_domain()                # a free id in 1-101, held while the bench runs
-    os.environ["ROS_DOMAIN_ID"] = str(held.id)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    from omx_control.ros.transport import configure
-    configure()                         # the nodes' transport (UDPv4) for the bench's own participant too
+    from omx_control.domains import own_ros_graph
+    held = own_ros_graph()              # a free domain id held while the bench runs; localhost, UDPv4 as the nodes
     import rclpy
 
     logs = Path("/tmp") / f"bench_controller_{os.getpid()}"

@@ -24,13 +24,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 sys.path.insert(0, str(REPO))
-from omx_control.domains import hold_domain  # noqa: E402  (after the path insert)
+from omx_control.domains import own_ros_graph  # noqa: E402  (after the path insert)
 
-_DOMAIN = hold_domain()                 # a free id in 1-101, held while the bench runs
-os.environ["ROS_DOMAIN_ID"] = os.environ.get("BENCH_ROS_DOMAIN_ID", str(_DOMAIN.id))
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-from omx_control.ros.transport import configure  # noqa: E402
-configure()                             # the nodes' transport (UDPv4) for the bench's own participant too
+_DOMAIN = own_ros_graph()               # a free domain id held while the bench runs; localhost, UDPv4 as the nodes
 
 
 def start(argv):

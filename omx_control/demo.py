@@ -168,14 +168,8 @@ def ros_graph():
     ROS graph of its own — a lockstep driver that hears another joint_states publisher (a robot, another demo) is
     not this loop (omx_control.domains: a free id in 1-101, held until this process ends); discovery on localhost
     unless ROS_AUTOMATIC_DISCOVERY_RANGE is set."""
-    held = None
-    if "ROS_DOMAIN_ID" not in os.environ:
-        from omx_control.domains import hold_domain
-        held = hold_domain()
-        os.environ["ROS_DOMAIN_ID"] = str(held.id)
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    from omx_control.ros.transport import configure
-    configure()                       # UDPv4, no shared memory (omx_control/ros/transport.py): the nodes and the demo
+    from omx_control.domains import own_ros_graph
+    held = own_ros_graph(keep_caller=True)   # + UDPv4, no shared memory (omx_control/ros/transport.py), as the nodes
     return dict(os.environ, PYTHONUNBUFFERED="1"), held
 
 

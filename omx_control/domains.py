@@ -66,3 +66,23 @@ def is_held_elsewhere(domain_id: int) -> bool:
             return True
         fcntl.flock(handle, fcntl.LOCK_UN)
         return False
+
+
+def own_ros_graph(*, keep_caller: bool = False, held: HeldDomain | None = None) -> HeldDomain | None:
+    """Put this process, and every process it starts with os.environ, on a ROS graph of its own; call it before
+    rclpy.init. ROS_DOMAIN_ID becomes a free id, held until the process ends (`held`: the one this process already
+    holds, e.g. a test session re-asserting its own). Discovery is limited to localhost:
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, and the deprecated ROS_LOCALHOST_ONLY is removed. Then comes the
+    package's transport (`omx_control.ros.transport.configure`: UDPv4, no shared memory, as the nodes use).
+    keep_caller (omx_demo): a ROS_DOMAIN_ID or discovery range the caller set is kept. Returns the held domain (None
+    when the caller's id was kept); keep a reference to it while the graph is in use."""
+    from .ros.transport import configure          # no rclpy there
+
+    if not (keep_caller and "ROS_DOMAIN_ID" in os.environ):
+        held = held or hold_domain()
+        os.environ["ROS_DOMAIN_ID"] = str(held.id)
+    if not (keep_caller and "ROS_AUTOMATIC_DISCOVERY_RANGE" in os.environ):
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        os.environ.pop("ROS_LOCALHOST_ONLY", None)
+    configure()
+    return held

@@ -1,11 +1,11 @@
 """Shared pytest fixtures: an isolated ROS graph per test session, processes, and a probe node.
 
-- Session isolation (at import, before any rclpy.init): ``ROS_DOMAIN_ID`` = a free id in [1, 101]
-  held (flock) for the session, so concurrent sessions on this host never share one (omx_control/domains.py),
-  ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``ROS_LOCALHOST_ONLY``
-  removed, then `omx_control.ros.transport.configure` (the same LOCALHOST discovery on UDPv4 only: no
-  shared-memory transport, whose health check stalls a sender ~333 ms when a participant joins). Child processes inherit it (and the PyPI wheels' bootstrap variables, so they skip the
-  ~1 s re-exec).
+- Session isolation (at import, before any rclpy.init; `omx_control.domains.own_ros_graph`): ``ROS_DOMAIN_ID`` =
+  a free id in [1, 101] held (flock) for the session, so concurrent sessions on this host never share one,
+  ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``ROS_LOCALHOST_ONLY`` removed, then
+  `omx_control.ros.transport.configure` (the same LOCALHOST discovery on UDPv4 only: no shared-memory transport,
+  whose health check stalls a sender ~333 ms when a participant joins). Child processes inherit it (and the PyPI
+  wheels' bootstrap variables, so they skip the ~1 s re-exec).
 - ``launch(executable, *args, env=None) -> Proc``: start a console script from the venv's bin/
   (or any path / ``sys.executable``), stdout/stderr to files under tmp_path, own session; every
   process still running at teardown gets SIGINT, then SIGKILL to its process group; children
@@ -43,15 +43,9 @@ def _isolate_ros_graph() -> int:
     (ROS 2's safe range on Linux, 0 excluded), locked for the session so no concurrent session on this host
     picks it (omx_control/domains.py)."""
     global _SESSION_DOMAIN
-    if _SESSION_DOMAIN is None:
-        from omx_control.domains import hold_domain
+    from omx_control.domains import own_ros_graph
 
-        _SESSION_DOMAIN = hold_domain()
-        os.environ["ROS_DOMAIN_ID"] = str(_SESSION_DOMAIN.id)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.pop("ROS_LOCALHOST_ONLY", None)
-    from omx_control.ros.transport import configure
-    configure()       # LOCALHOST discovery on UDPv4, no shared memory, as the nodes themselves do
+    _SESSION_DOMAIN = own_ros_graph(held=_SESSION_DOMAIN)   # LOCALHOST discovery on UDPv4, as the nodes do
     return int(os.environ["ROS_DOMAIN_ID"])
 
 

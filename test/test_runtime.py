@@ -190,6 +190,42 @@ def test_signal_right_after_package_import_exits_0_quietly(launch, sig):
     assert proc.stderr == "" and "not reached" not in proc.stdout
 
 
+OWN_GRAPH_CHILD = """
+import json, os, sys
+from omx_control.domains import hold_domain, own_ros_graph
+keep = sys.argv[1] == "keep"
+first = own_ros_graph(keep_caller=keep)
+env = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY")}
+again = own_ros_graph(held=first) if first is not None else None
+print(json.dumps({"held": None if first is None else first.id, "env": env,
+                  "again": None if again is None else [again.id, os.environ["ROS_DOMAIN_ID"]],
+                  "profile": os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE")}))
+"""
+
+
+def test_own_ros_graph_holds_a_domain_on_localhost_udpv4_or_keeps_the_callers(launch):
+    """domains.own_ros_graph (conftest, omx_demo, the benches): without keep_caller a caller's ROS_DOMAIN_ID 7 and
+    SUBNET range give way to a held id in [1, 101] on LOCALHOST discovery (ROS_LOCALHOST_ONLY removed;
+    transport.configure makes it SYSTEM_DEFAULT + its localhost UDPv4 profile), and re-asserting with held= keeps
+    that id; keep_caller (omx_demo) leaves the caller's 7 and SUBNET alone and holds nothing."""
+    import json
+
+    caller = {"ROS_DOMAIN_ID": "7", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_LOCALHOST_ONLY": "1",
+              "FASTRTPS_DEFAULT_PROFILES_FILE": None, "FASTDDS_BUILTIN_TRANSPORTS": None, "OMX_DDS_TRANSPORT": None}
+    out = {}
+    for mode in ("own", "keep"):
+        proc = launch(sys.executable, "-c", OWN_GRAPH_CHILD, mode, env=caller)
+        assert proc.wait(60) == 0, proc.stderr
+        out[mode] = json.loads(proc.stdout)
+    own, keep = out["own"], out["keep"]
+    assert 1 <= own["held"] <= 101 and own["env"] == {"ROS_DOMAIN_ID": str(own["held"]),
+                                                      "ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT",
+                                                      "ROS_LOCALHOST_ONLY": None}
+    assert own["again"] == [own["held"], str(own["held"])] and own["profile"].endswith(".xml")
+    assert keep == {"held": None, "again": None, "profile": None,
+                    "env": {"ROS_DOMAIN_ID": "7", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_LOCALHOST_ONLY": "1"}}
+
+
 def test_session_domain_is_held_in_1_101_localhost_and_inherited_by_children(launch, ros_domain):
     """Issue 12 item 5: the session's domain is in ROS 2's safe range [1, 101], held (a concurrent session asking
     for one never gets it: 100 draws here, each held while the next is drawn, never return it), and children see

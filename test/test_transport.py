@@ -106,8 +106,9 @@ def _thread_names(pid):
 
 
 def test_driver_on_plain_localhost_has_no_shared_memory_and_serves_a_shared_memory_subscriber(launch, tmp_path):
-    """The driver started as an outside tool would be (LOCALHOST, no profile) configures itself (no dds.shm.* thread), and a subscriber
-    that keeps rmw's LOCALHOST transports (shared memory + UDP) still receives its states (over UDP)."""
+    """The driver started as an outside tool would be (LOCALHOST, no profile) configures itself (no dds.shm.*
+    thread), and a subscriber that keeps rmw's LOCALHOST transports (shared memory + UDP) still receives its states
+    (over UDP)."""
     driver = launch("omx_driver", "--ros-args", "--params-file", str(Path(__file__).parents[1] / "config" /
                                                                    "driver.yaml"), env=OUTSIDE_TOOL_ENV)
     deadline = time.monotonic() + 60
