@@ -35,7 +35,7 @@ REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 
 
-_SESSION_DOMAIN = None    # helpers.domains.HeldDomain: this session's ROS domain, held until the process ends
+_SESSION_DOMAIN = None    # omx_control.domains.HeldDomain: this session's ROS domain, held until the process ends
 
 
 def _isolate_ros_graph() -> int:
