@@ -309,11 +309,39 @@ def test_sigint_during_a_slow_callback_stops_cleanly_after_it(launch, probe):
     assert proc.stderr.strip() == ""
 
 
+def pending_signals(pid: int) -> int:
+    """Bit mask of the signals pending for process `pid` (shared and per thread, /proc/PID[/task/TID]/status)."""
+    mask = 0
+    for status in [Path(f"/proc/{pid}/status"), *Path(f"/proc/{pid}/task").glob("*/status")]:
+        try:
+            text = status.read_text()
+        except OSError:                  # a thread (or the process) that has just ended
+            continue
+        for key in ("ShdPnd:", "SigPnd:"):
+            mask |= int(re.search(key + r"\s*([0-9a-f]+)", text).group(1), 16)
+    return mask
+
+
+def send_one_signal(proc, sig: int, timeout: float = 5.0) -> None:
+    """Send `sig` and wait until the kernel has delivered it (no longer pending), then 0.2 s for Python's handler.
+
+    A standard signal sent while the same one is still pending is merged with it (POSIX), and Python runs one
+    handler for any number of C-level deliveries before its main thread gets to it: three SIGINTs 50 ms apart
+    were seen as two once on a loaded CI host (the process slept on). A user's three Ctrl-Cs are each handled.
+    """
+    proc.send_signal(sig)
+    bit = 1 << (sig - 1)
+    deadline = time.monotonic() + timeout
+    while proc.running and pending_signals(proc.pid) & bit and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.2)
+
+
 def test_third_sigint_ends_a_stuck_callback_with_130_and_no_traceback(launch, probe):
     proc = start_sample_in_slow_callback(launch, probe, 3600)
-    for _ in range(3):
-        proc.send_signal(signal.SIGINT)
-        time.sleep(0.05)
+    for k in range(3):
+        assert proc.running, f"ended after {k} of 3 SIGINTs: {proc.returncode}, {proc.stderr}"
+        send_one_signal(proc, signal.SIGINT)
     assert proc.wait(5) == 130
     assert_clean(proc.stderr)
 
