@@ -12,8 +12,10 @@ outside subscriber receives (hold deviation, state age).
 Floods: per load, one loop; the arm holds a pose; `--trials` times a 1 s window without flood (the baseline,
 same run) and a 1 s flood of malformed messages on every input topic (test/helpers/flood.py, 100/s per
 topic), each followed by a goal that must be reached within 1e-3 rad in 2 s. Prints each window and the
-worst case per column. Start-ups: `--startups` fresh loops per load: first answer latency, state age p99
-over 2 s after "ready", error 2 s after a goal, and whether the controller warned about its rate.
+worst case per column. Start-ups: `--startups` fresh loops per load: first answer latency (the driver's: from the
+first answered sample's time to its command's arrival; and the controller's split of it: how old that state was
+when the controller read it, and how long after reading it its command was sent), state age p99 over 2 s after
+"ready", error 2 s after a goal, and whether the controller warned about its rate.
 Targets (issue 11): >= 99 % answered, hold within 1e-3 rad, goals reached, state age <= 5 ms, first answer
 within one period, no rate warnings.
 """
@@ -97,9 +99,11 @@ def floods(load, trials, workdir, scheduling):
 
 
 def startups(load, count, workdir, scheduling):
-    worst = {"first answer ms": 0.0, "state age p99 ms": 0.0, "goal error rad": 0.0}
+    worst = {"first answer ms": 0.0, "controller's first answer ms": 0.0, "first state age ms": 0.0,
+             "state age p99 ms": 0.0, "goal error rad": 0.0}
     warned = 0
-    failed = {"first answer > 1 ms": 0, "first answer > 5 ms": 0, "state age p99 > 5 ms": 0, "goal error > 1e-3": 0}
+    failed = {"first answer > 1 ms": 0, "first answer > 5 ms": 0, "controller's first answer > 1 ms": 0,
+              "state age p99 > 5 ms": 0, "goal error > 1e-3": 0}
     for k in range(count):
         loop = RealtimeLoop(Path(workdir) / f"startup{k}", **node_args(scheduling))
         try:
@@ -108,6 +112,8 @@ def startups(load, count, workdir, scheduling):
             loop.probe.wait_until(lambda: loop.states and loop.states[-1][1] > t_ready + 2_000_000_000, 20.0)
             ages = loop.state_ages_ms(t_ready, t_ready + 2_000_000_000)
             first = 1e3 * float(loop.bus()["first_answer_latency_s"])
+            status = loop.loop_status()
+            own, first_age = float(status["first_answer_ms"]), float(status["first_answer_state_age_ms"])
             t_goal = loop.goal(HOLD)
             loop.probe.wait_until(lambda: loop.states[-1][1] > t_goal + 2_300_000_000, 20.0)
             error = loop.error_after(HOLD, t_goal, 2.0)
@@ -115,13 +121,17 @@ def startups(load, count, workdir, scheduling):
             bad = "UNSTABLE" in log or "commanding stopped" in log or "fallback" in log
             warned += bad
             for target, missed in (("first answer > 1 ms", first > 1.0), ("first answer > 5 ms", first > 5.0),
+                                   ("controller's first answer > 1 ms", own > 1.0),
                                    ("state age p99 > 5 ms", np.percentile(ages, 99) > 5.0),
                                    ("goal error > 1e-3", error > 1e-3)):
                 failed[target] += bool(missed)
             worst = {"first answer ms": max(worst["first answer ms"], first),
+                     "controller's first answer ms": max(worst["controller's first answer ms"], own),
+                     "first state age ms": max(worst["first state age ms"], first_age),
                      "state age p99 ms": max(worst["state age p99 ms"], float(np.percentile(ages, 99))),
                      "goal error rad": max(worst["goal error rad"], error)}
-            print(f"  {load:4s} start-up {k:2d}: first answer {first:.3f} ms, state age p99 "
+            print(f"  {load:4s} start-up {k:2d}: first answer {first:.3f} ms (its state {first_age:.3f} ms old "
+                  f"when read, its command sent {own:.3f} ms later), state age p99 "
                   f"{np.percentile(ages, 99):.2f} ms, goal error after 2 s {error:.1e} rad"
                   + (", WARNED" if bad else ""), flush=True)
         finally:

@@ -661,7 +661,7 @@ def test_start_up_answers_a_fresh_state_first_not_one_delivered_late(launch):
     late (measured ~190-340 ms old in some start-ups of the realtime loop). With wall-clock stamps the controller
     passes over first states older than START_MAX_AGE_NS = 5 ms (`startup_skipped_states` in diagnostics, one log
     line) and answers a fresh one first: here 0.3 s of states stamped 300 ms ago, then fresh ones; no command
-    answers an old one."""
+    answers an old one. Diagnostics give the first answer's split (`first_answer_state_age_ms`, `first_answer_ms`)."""
     for attempt in range(3):
         proc = launch("omx_controller", "--ros-args", "-r", f"__ns:=/fresh{attempt}", "-p", "fallback_gains:=false")
         probe = ControllerProbe(f"/fresh{attempt}")
@@ -680,6 +680,10 @@ def test_start_up_answers_a_fresh_state_first_not_one_delivered_late(launch):
             assert answered[0] in fresh and not old.intersection(answered)
             values = loop_values(probe, lambda v: int(v["answered_states"]) >= 1)
             skipped = int(values["startup_skipped_states"])
+            # the controller's own split of its first answer: that state's age when read (one of the fresh ones,
+            # not 300 ms), and the time from reading it to its command sent (ms, both)
+            assert 0.0 <= float(values["first_answer_state_age_ms"]) < 300.0, values
+            assert float(values["first_answer_ms"]) > 0.0, values
             if skipped:
                 assert wait_for_log(proc, "older one(s) passed over at start-up", 5.0), proc.stderr
         finally:

@@ -223,6 +223,8 @@ class Controller(Node):
         self.stale_samples = 0
         self.startup_skipped = 0       # states passed over at start-up for being older than START_MAX_AGE_NS
         self._first_arrival = None     # time.monotonic() of the first valid sample
+        self._first_in_ns = None       # time.monotonic_ns() when the first answered state was read (start-up)
+        self.first_answer = None       # (ms from reading the first answered state to its command sent, its age ms)
         self._epoch_ns = None          # stamp of the first sample: t = 0 of the references
         self._t_last = 0.0             # s since epoch, last answered sample
         self._q_last = None
@@ -409,6 +411,8 @@ class Controller(Node):
         """Bookkeeping of an answered sample: its stamp (the rate), its age (diagnostics), the command
         (which one a later state's effort reports: the delay)."""
         count = self._stamp_count
+        if not count:                     # the first answer: how long it took here, how old its state was
+            self.first_answer = ((time.monotonic_ns() - self._first_in_ns) * 1e-6, age_ns * 1e-6)
         self._stamps[count % RATE_WINDOW] = stamp_ns
         self._u_ring[count % ECHO_RING] = u
         self._u_stamps[count % ECHO_RING] = stamp_ns
@@ -528,6 +532,7 @@ class Controller(Node):
 
     def _start(self, q, stamp_ns):
         """First sample: clock epoch, hold the measured position (or apply an early goal)."""
+        self._first_in_ns = time.monotonic_ns()
         self._epoch_ns = self._answering_since_ns = stamp_ns
         age = self._now_ns() - stamp_ns
         if self.startup_skipped:
@@ -793,6 +798,9 @@ class Controller(Node):
             "unanswered_samples": self.sample_gaps,
             "bad_states": self.bad_states, "ignored_joints": self.ignored_joints,
             "stale_states": self.stale_samples, "stale": self._stale, "startup_skipped_states": self.startup_skipped,
+            **dict(zip(("first_answer_ms", "first_answer_state_age_ms"),
+                       ("none yet",) * 2 if self.first_answer is None else
+                       (f"{value:.3f}" for value in self.first_answer))),
             "answered_rate_hz": "unknown" if rate is None else f"{rate:.1f}",
             "command_delay_periods": "unknown" if self._delay_measured is None else self._delay_measured,
             **{f"state_age_{name}_ms": f"{1e3 * value:.3f}" for name, value in
