@@ -326,8 +326,9 @@ def send_one_signal(proc, sig: int, timeout: float = 5.0) -> None:
     """Send `sig` and wait until the kernel has delivered it (no longer pending), then 0.2 s for Python's handler.
 
     A standard signal sent while the same one is still pending is merged with it (POSIX), and Python runs one
-    handler for any number of C-level deliveries before its main thread gets to it: three SIGINTs 50 ms apart
-    were seen as two once on a loaded CI host (the process slept on). A user's three Ctrl-Cs are each handled.
+    handler for any number of C-level deliveries before its main thread gets to it: three SIGINTs sent back to back
+    here ran the handler once, and with 50 ms between them a loaded CI host once left the process asleep (fewer
+    than three handled). Ctrl-Cs a user presses are far enough apart.
     """
     proc.send_signal(sig)
     bit = 1 << (sig - 1)

@@ -224,7 +224,8 @@ class Controller(Node):
         self.startup_skipped = 0       # states passed over at start-up for being older than START_MAX_AGE_NS
         self._first_arrival = None     # time.monotonic() of the first valid sample
         self._first_in_ns = None       # time.monotonic_ns() when the first answered state was read (start-up)
-        self.first_answer = None       # (ms from reading the first answered state to its command sent, its age ms)
+        self.first_answer = None       # (ms from reading the first answered state to its command and reference
+                                       # published, that state's age when read, ms)
         self._epoch_ns = None          # stamp of the first sample: t = 0 of the references
         self._t_last = 0.0             # s since epoch, last answered sample
         self._q_last = None
