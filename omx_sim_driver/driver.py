@@ -100,7 +100,8 @@ class PeriodScheduler:
     the wall clock. `due(now_ns)` returns how many periods have elapsed since the last tick (0 for an early
     wake-up); more than one means the tick(s) in between were missed (a stall of the process), and the next
     deadline is the next period after `now_ns` whatever the stall was (the schedule never falls behind).
-    Jitter = lateness of the tick behind the schedule of the latest due period, over every tick since start.
+    Jitter = lateness of the tick behind the schedule of the latest due period, over every tick since start (so a
+    stall shows in the missed periods, not in the jitter); the longest stall = the most periods missed at one tick.
     """
 
     def __init__(self, period_ns: int, start_ns: int):
@@ -109,12 +110,13 @@ class PeriodScheduler:
         self.done = 0
         self.ticks = 0
         self.missed = 0
+        self.longest_miss = 0                # the most periods missed at one tick (the longest stall)
         self.jitter = DelayHistogram()
         self._base = 0                       # periods done at the last reset_statistics
 
     def reset_statistics(self) -> None:
         """Counters and jitter from now on (the schedule itself is kept)."""
-        self.ticks = self.missed = 0
+        self.ticks = self.missed = self.longest_miss = 0
         self.jitter = DelayHistogram()
         self._base = self.done
 
@@ -130,15 +132,18 @@ class PeriodScheduler:
             return 0
         self.ticks += 1
         self.missed += due - 1
+        if due - 1 > self.longest_miss:
+            self.longest_miss = due - 1
         self.jitter.add(now_ns - self.start_ns - target * self.period_ns)
         self.done = target
         return due
 
     def stats(self) -> dict:
-        """missed periods, their fraction, jitter mean / p99 / max (s) since start (or the last reset)."""
+        """missed periods, their fraction, the most missed in a row (one stall), jitter mean / p99 / max (s) since
+        start (or the last reset)."""
         scheduled = self.done - self._base
         (p99,) = self.jitter.percentiles_s(99)
-        return {"ticks": self.ticks, "missed_periods": self.missed,
+        return {"ticks": self.ticks, "missed_periods": self.missed, "missed_periods_in_a_row": self.longest_miss,
                 "missed_fraction": self.missed / scheduled if scheduled else 0.0,
                 "jitter_mean_s": self.jitter.mean_s(), "jitter_p99_s": p99, "jitter_max_s": self.jitter.max_ns * 1e-9}
 

@@ -9,7 +9,7 @@ from omx_sim_driver.servo import ConfigError
 NAMES = ["joint1", "joint2", "joint3", "joint4"]
 
 
-def test_period_scheduler_counts_missed_periods_and_jitter():
+def test_period_scheduler_counts_missed_periods_the_longest_stall_and_jitter():
     ms = 1_000_000
     s = PeriodScheduler(ms, start_ns=0)
     assert s.due(int(0.5 * ms)) == 0                   # early wake-up: nothing due
@@ -21,13 +21,17 @@ def test_period_scheduler_counts_missed_periods_and_jitter():
     assert stats["missed_fraction"] == pytest.approx(2 / 5)
     assert stats["jitter_max_s"] == pytest.approx(30e-6)
     assert stats["jitter_mean_s"] == pytest.approx(20e-6)
+    assert s.due(6 * ms) == 1 and s.due(8 * ms) == 2   # one more missed: 3 in all, at most 2 in a row (one stall)
+    assert s.stats()["missed_periods"] == 3 and s.stats()["missed_periods_in_a_row"] == 2
+    s.reset_statistics()
+    assert s.stats()["missed_periods_in_a_row"] == 0
 
 
 def test_period_scheduler_stays_on_the_wall_clock_after_a_long_stall():
     """Issue 11: after a 1 s stall the next deadline is the next wall-clock period, not a backlog."""
     s = PeriodScheduler(1_000_000, start_ns=0)
     assert s.due(1_000_000_000 + 300_000) == 1000      # a 1 s stall: 1000 periods elapsed, 999 missed
-    assert s.stats()["missed_periods"] == 999
+    assert s.stats()["missed_periods"] == 999 and s.stats()["missed_periods_in_a_row"] == 999
     assert s.next_deadline_ns == 1_001_000_000
     assert s.due(1_001_000_000 + 5_000) == 1
 

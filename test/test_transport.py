@@ -124,24 +124,29 @@ def test_driver_on_plain_localhost_has_no_shared_memory_and_serves_a_shared_memo
 
 def test_subscribers_joining_do_not_stall_the_realtime_driver(tmp_path):
     """Twelve subscribers (rmw's LOCALHOST transports: shared memory on) join the realtime driver one after another:
-    its loop never stops for the shared-memory health check's 333 ms — this process's probe gets the states with
-    no gap of 200 ms or more. With every participant of ours on shared memory one stall skipped 151-344 periods in
-    4 of 9 such runs here, and an observer's gap was 333-335 ms in 3 of 8 rounds of bench/bench_transport.py."""
+    its loop never stops for the shared-memory health check's 333 ms: the driver's own longest stall over the joins
+    (`missed_periods_in_a_row`, its statistics reset just before) stays under 200 periods (200 ms). With every
+    participant of ours on shared memory one stall skipped 151-344 periods in 4 of 9 such runs here, and an
+    observer's gap was 333-335 ms in 3 of 8 rounds of bench/bench_transport.py. (An observer's gap is not the check:
+    in one CI run this process's probe went 219 ms without a state while the driver skipped no period.)"""
     loop = RealtimeLoop(tmp_path / "loop", start_controller=False)
     try:
         assert loop.probe.wait_until(lambda: len(loop.states) > 500 and loop.bus(), 60), loop.logs()
         assert loop.bus()["dds_transport"] == UDPV4_LOCALHOST                    # the diagnostics say
         before = int(loop.bus()["skipped_periods"])
+        loop.reset_statistics()
         t0 = loop.now_ns()
         counts = join(12)                           # plain rclpy: rmw's LOCALHOST transports, shared memory on
         t1 = loop.now_ns()
-        after = int(loop.fresh_bus(t1)["skipped_periods"])
+        bus = loop.fresh_bus(t1)
         arrival, _, _, _ = loop.window(t0, t1)
         gaps_ms = (arrival[1:] - arrival[:-1]) * 1e-6
     finally:
         codes = loop.stop()
     assert max(counts) > 0                           # the joiners did hear the driver
     # the stall is one block of ~333 ms (151-344 periods skipped); a loaded host adds many short ones (95 periods
-    # in all over the 12 joiners in one CI run on UDPv4), so the longest gap is the check
-    assert gaps_ms.max() < 200.0, (sorted(gaps_ms)[-3:], "skipped periods", after - before)
+    # in all over the 12 joiners in one CI run on UDPv4), so the longest stall is the check
+    assert int(bus["missed_periods_in_a_row"]) < 200, (bus["missed_periods_in_a_row"], "skipped periods",
+                                                        int(bus["skipped_periods"]) - before,
+                                                        "observer's longest gaps, ms", sorted(gaps_ms)[-3:])
     assert codes[-1] == 0
