@@ -8,8 +8,9 @@ the bench's probe, an observer process (SCHED_FIFO 20), the driver, the controll
 "udpv4" is the package as shipped, "shm" is the package before transport.py (rmw's LOCALHOST: shared memory +
 UDPv4). Joiners: the realtime driver alone (config/driver.yaml, 1 kHz), then `--joiners` plain rclpy
 subscribers (outside tools: rmw's LOCALHOST, shared memory on, in both variants), one after another, each
-living 1.2 s. Prints the driver's skipped periods (its own count of sample periods it could not serve), the
-observer's longest gap between states, and the rounds with a stall: a gap >= 100 ms (the stall is one block of
+living 1.2 s. Prints the driver's skipped periods (its own count of sample periods it could not serve), its
+longest stall (`missed_periods_in_a_row`: the most periods missed at one tick), the observer's longest gap between
+states, and the rounds with a stall: a gap >= 100 ms (the stall is one block of
 ~333 ms; skipped periods also add up from many short delays on a loaded host: 198 in a UDPv4 round whose
 longest gap was 23.6 ms).
 Variants alternate within a round, so both see the same machine.
@@ -71,7 +72,7 @@ np.save(sys.argv[1], log[:n[0]])
 
 def joiners_round(joiners, workdir):
     """(In a variant's child.) One driver, one observer, `joiners` subscribers joining: (skipped periods, longest
-    observer gap ms)."""
+    observer gap ms, the driver's longest stall in periods)."""
     from helpers.joiners import join
     from helpers.loop_harness import RealtimeLoop   # conftest: this process's ROS domain and the variant's transport
     workdir.mkdir(parents=True, exist_ok=True)
@@ -83,17 +84,20 @@ def joiners_round(joiners, workdir):
         assert loop.probe.wait_until(lambda: bool(loop.bus()), 60), loop.logs()
         time.sleep(2.0)
         before = int(loop.bus()["skipped_periods"])
+        loop.reset_statistics()                     # missed_periods_in_a_row from here
         t0 = time.time_ns()
         join(joiners)                               # outside tools: rmw's LOCALHOST, shared memory on
         time.sleep(1.0)
-        after = int(loop.fresh_bus(time.time_ns())["skipped_periods"])
+        bus = loop.fresh_bus(time.time_ns())
+        after, in_a_row = int(bus["skipped_periods"]), int(bus["missed_periods_in_a_row"])
     finally:
         observer.send_signal(signal.SIGINT)
         observer.wait(timeout=30)
         loop.stop()
     arrivals = np.load(out)[:, 0]
     arrivals = arrivals[arrivals > t0]
-    return int(after - before), float(np.diff(arrivals).max() * 1e-6) if arrivals.size > 1 else float("nan")
+    gap = float(np.diff(arrivals).max() * 1e-6) if arrivals.size > 1 else float("nan")
+    return int(after - before), gap, in_a_row
 
 
 def loop_startup(workdir):
@@ -145,10 +149,10 @@ def main():
     joins = {t: [] for t in TRANSPORTS}
     for k in range(args.rounds):
         for transport in TRANSPORTS:
-            skipped, gap = run_child(transport, "joiners", args.joiners, workdir / f"join_{transport}_{k}")
-            joins[transport].append((skipped, gap))
-            print(f"  round {k} {transport:6s}: driver skipped {skipped:4d} periods, observer's longest gap "
-                  f"{gap:6.1f} ms", flush=True)
+            skipped, gap, in_a_row = run_child(transport, "joiners", args.joiners, workdir / f"join_{transport}_{k}")
+            joins[transport].append((skipped, gap, in_a_row))
+            print(f"  round {k} {transport:6s}: driver skipped {skipped:4d} periods, its longest stall {in_a_row:4d} "
+                  f"periods, observer's longest gap {gap:6.1f} ms", flush=True)
     loops = {t: [] for t in TRANSPORTS}
     for k in range(args.loops):
         for transport in TRANSPORTS:
@@ -163,7 +167,8 @@ def main():
         if len(rows):
             stalls = int((rows[:, 1] >= 100).sum())
             line += (f" joiner rounds with a stall {stalls} of {len(rows)} ({args.joiners * len(rows)} "
-                     f"subscribers); skipped periods max {int(rows[:, 0].max())}, longest gap {rows[:, 1].max():.1f} ms")
+                     f"subscribers); skipped periods max {int(rows[:, 0].max())}, the driver's longest stall "
+                     f"{int(rows[:, 2].max())} periods, observer's longest gap {rows[:, 1].max():.1f} ms")
         if loops[transport]:
             med = np.median(np.array(loops[transport]), axis=0)
             line += f"; loop median: answered {med[0]:.2f} %, p50 {med[1]:.3f} ms, p99 {med[2]:.3f} ms"
