@@ -15,7 +15,9 @@ topic), each followed by a goal that must be reached within 1e-3 rad in 2 s. Pri
 worst case per column. Start-ups: `--startups` fresh loops per load: first answer latency (the driver's: from the
 first answered sample's time to its command's arrival; and the controller's split of it: how old that state was
 when the controller read it, and how long after reading it its command was sent), state age p99 over 2 s after
-"ready", error 2 s after a goal, and whether the controller warned about its rate.
+"ready", error 2 s after a goal, and whether the controller warned about its rate. At normal scheduling each start-up
+is followed by the same start-up with bench_controller's echo node in place of the controller (the baseline of the
+first answer: a node that computes nothing), whose first answer is printed beside the controller's.
 Targets (issue 11): >= 99 % answered, hold within 1e-3 rad, goals reached, state age <= 5 ms, first answer
 within one period, no rate warnings.
 """
@@ -98,10 +100,25 @@ def floods(load, trials, workdir, scheduling):
     return rows, missed_goals, codes
 
 
+def echo_first_answer(workdir, scheduling):
+    """The baseline of a start-up's first answer: the same start-up (driver, 0.5 s later the answering node) with
+    bench_controller's echo node in place of the controller (no law, no model, no warm-up). The driver's
+    first_answer_latency, ms."""
+    loop = RealtimeLoop(workdir, start_controller=False, observe="sampled", **node_args(scheduling))
+    try:
+        time.sleep(0.5)
+        loop.start_echo()
+        assert loop.probe.wait_until(lambda: int(loop.bus().get("answered_samples", 0)) > 0, 60.0), loop.logs()
+        return 1e3 * float(loop.bus()["first_answer_latency_s"])
+    finally:
+        loop.stop()
+
+
 def startups(load, count, workdir, scheduling):
     worst = {"first answer ms": 0.0, "controller's first answer ms": 0.0, "first state age ms": 0.0,
              "state age p99 ms": 0.0, "goal error rad": 0.0}
     warned = 0
+    firsts, echoes = [], []
     failed = {"first answer > 1 ms": 0, "first answer > 5 ms": 0, "controller's first answer > 1 ms": 0,
               "state age p99 > 5 ms": 0, "goal error > 1e-3": 0}
     for k in range(count):
@@ -130,12 +147,22 @@ def startups(load, count, workdir, scheduling):
                      "first state age ms": max(worst["first state age ms"], first_age),
                      "state age p99 ms": max(worst["state age p99 ms"], float(np.percentile(ages, 99))),
                      "goal error rad": max(worst["goal error rad"], error)}
+            firsts.append(first)
             print(f"  {load:4s} start-up {k:2d}: first answer {first:.3f} ms (its state {first_age:.3f} ms old "
                   f"when read, its command sent {own:.3f} ms later), state age p99 "
                   f"{np.percentile(ages, 99):.2f} ms, goal error after 2 s {error:.1e} rad"
                   + (", WARNED" if bad else ""), flush=True)
         finally:
             loop.stop()
+        if scheduling == "normal":        # the echo node has no priority parameter: a baseline at normal scheduling
+            echoes.append(echo_first_answer(Path(workdir) / f"echo{k}", scheduling))
+            print(f"  {load:4s} start-up {k:2d}, echo node instead (baseline): first answer {echoes[-1]:.3f} ms",
+                  flush=True)
+    if echoes:
+        worst["first answer median ms"] = float(np.median(firsts))
+        worst["echo's first answer median ms"] = float(np.median(echoes))
+        worst["echo's worst first answer ms"] = max(echoes)
+        failed["echo's first answer > 1 ms"] = sum(e > 1.0 for e in echoes)
     return worst, warned, failed
 
 
@@ -179,7 +206,7 @@ def run_loads(args, workdir, scheduling, summary):
                 summary.append(f"  {load:4s} goals missed after the windows: {missed_goals}; exit codes {codes}")
             if args.startups:
                 worst, warned, failed = startups(load, args.startups, workdir / f"startups_{load}", scheduling)
-                summary.append(f"  {load:4s} {args.startups} start-ups, worst: " + ", ".join(
+                summary.append(f"  {load:4s} {args.startups} start-ups, worst (medians where named): " + ", ".join(
                     f"{k} {v:.3g}" for k, v in worst.items()) + "; start-ups with " + ", ".join(
                     f"{k}: {v}" for k, v in failed.items()) + f"; with a rate / gain warning: {warned}")
         finally:

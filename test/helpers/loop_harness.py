@@ -39,6 +39,7 @@ HOLD = np.array([np.pi / 4, -np.pi / 4, -np.pi / 4, -np.pi / 4])
 GOAL = np.array([0.3, -0.5, -0.5, -0.6])
 DRIVER_YAML = REPO / "config" / "driver.yaml"
 CONTROLLER_YAML = REPO / "config" / "controller.yaml"
+ECHO = REPO / "bench" / "bench_controller.py"   # its --echo node: answers each state with zero current, nothing else
 FLOOD = REPO / "test" / "helpers" / "flood.py"
 KT = 1.78
 
@@ -169,6 +170,13 @@ class RealtimeLoop:
     def start_controller(self, args=()):
         proc = self._launch("controller", [BIN / "omx_controller", "--ros-args", "--params-file",
                                            CONTROLLER_YAML, *args])
+        self.controller = proc
+        return proc
+
+    def start_echo(self):
+        """In place of the controller: bench_controller's echo node (a baseline: same runtime, QoS and scheduling as
+        the controller, answers each joint_states sample on goal_current with its stamp and zero current)."""
+        proc = self._launch("echo", [sys.executable, ECHO, "--echo"])
         self.controller = proc
         return proc
 
