@@ -1,7 +1,7 @@
 """Controller latency in the loop: realtime driver at 1 kHz, `omx_controller` answering every state.
 
     .venv/bin/python bench/bench_controller.py [--duration 30] [--rounds 3] [--rate 1000] [--driver-priority 0]
-                                               [--time-slice 0.0005]
+                                               [--time-slice 0.0005] [--busy]
 
 `--rounds` times two phases of `--duration` s each, alternating (the host's load drifts: alternating short phases
 compare the two nodes under the same conditions), each with a fresh `omx_driver` (realtime, ideal motor):
@@ -15,7 +15,7 @@ The figures come from the driver itself (its diagnostics, issue 4's definition):
 command at the driver's callback − the stamp (sample time) of the state it answers, p50 / p99 / p99.9 / max,
 answers later than one period, and the fraction of published states without an answer. Only the two loop
 processes run during a phase (this process listens to diagnostics at 2 Hz), so nothing else shares the
-2 cores. Targets: controller p99 within 1.2x the echo's in every round (issue 11); p99 <= 1 ms, <= 0.1 %
+2 cores; with `--busy`, one CPU-bound process (a Python busy loop) runs beside them through every phase. Targets: controller p99 within 1.2x the echo's in every round (issue 11); p99 <= 1 ms, <= 0.1 %
 unanswered (issue 4).
 On a loaded machine the realtime driver misses periods (it then integrates two with one command:
 an effective 500 Hz loop) and the controller may warn that its gains are unstable at that rate.
@@ -210,6 +210,8 @@ def main():
     parser.add_argument("--time-slice", type=float, default=None,
                         help="s, the time_slice of the driver, the controller and the echo node (default: the nodes' "
                              "default, omx_control.ros.scheduling.TIME_SLICE_S; 0 = the kernel's)")
+    parser.add_argument("--busy", action="store_true",
+                        help="one CPU-bound process beside the loop through every phase (default: none)")
     parser.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.echo:
@@ -229,8 +231,12 @@ def main():
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     rclpy.init()
     rounds = []
+    hog = None
     try:
         costs = tick_cost()
+        if args.busy:
+            hog = subprocess.Popen([sys.executable, "-c", "while True: pass"], stdin=subprocess.DEVNULL,
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         phase = Phase(args, logs, env)
         step = [0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483]
         for k in range(args.rounds):
@@ -240,11 +246,14 @@ def main():
                                                       f"time_slice:={args.time_slice}"], [step, [0.0] * 4])
             rounds.append({"echo": echo, "controller": controller})
     finally:
+        if hog is not None:
+            hog.kill()
+            hog.wait()
         rclpy.try_shutdown()
 
     print(f"bench_controller: realtime driver at {args.rate:g} Hz, {args.rounds} rounds of {args.duration:g} s per "
           f"node (driver realtime_priority {args.driver_priority}, time_slice {args.time_slice:g} s for the three "
-          f"nodes; logs: {logs})")
+          f"nodes; {'one CPU-bound process beside them' if args.busy else 'nothing beside them'}; logs: {logs})")
     head = f"  {'':34s} {'p50 ms':>8s} {'p99 ms':>8s} {'p99.9 ms':>9s} {'max ms':>8s}"
     print("  in-process callback cost (no DDS), ms:")
     print(head)
