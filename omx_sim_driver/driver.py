@@ -78,6 +78,15 @@ MAX_CATCH_UP_S = 0.02
 #: Realtime: wall time (s) a tick may spend catching up missed periods before it publishes (each period costs
 #: ~0.05-0.15 ms at 1 kHz, 2 substeps, depending on the machine's load): bounds the age of the state it publishes.
 CATCH_UP_BUDGET_S = 1e-3
+#: Realtime: the stamps are start + k·T on the monotonic schedule; when the system (ROS) clock runs ahead of that
+#: by more than this (a step or a slew of the system clock), the stamps are re-anchored to the system clock at the
+#: next published sample (`DriverCore.follow_wall_clock`): the bus samples on the wall clock, and a controller
+#: judges a state's age by its own clock (one CI run saw the two drift apart by ~5 ms/s: every state looked
+#: 20-35 ms old at an outside subscriber while the driver kept its schedule). A system clock that falls behind is
+#: not followed: the stamps stay increasing, and states that look younger than they are stop nothing.
+REANCHOR_NS = 1_000_000
+#: Earlier stamp epochs kept for decoding commands that answer samples published before a re-anchor.
+MAX_EPOCHS = 4
 
 
 def auto_substeps(rate_hz: float, motor_model: str = "ideal", lockstep: bool = False) -> int:
@@ -256,6 +265,8 @@ class DriverCore:
         self.lockstep = cfg.mode == "lockstep"
         self.period_ns = int(round(1e9 / cfg.rate_hz))
         self.start_ns = int(start_ns)
+        self._epochs = [(0, self.start_ns)]      # realtime: (first sample index, start_ns) of each stamp epoch
+        self.reanchors = 0                       # realtime: re-anchors of the stamps to the system clock
         self.k_t = servos.torque_constant
         self._current_bound = ABSURD_FACTOR * servos.current_limit_a
         self._effort_bound = self._current_bound * self.k_t
@@ -286,6 +297,33 @@ class DriverCore:
         """Stamp of the newest published sample (realtime; it lags stamp_ns by one period when integrated
         ahead); lockstep: stamp_ns."""
         return self.stamp_ns if self.lockstep else self.start_ns + self.published_step * self.period_ns
+
+    def start_clock(self, start_ns: int) -> None:
+        """Realtime: sample k is stamped start_ns + k·T (ns, system clock) from now on (k counts from 0 here)."""
+        self.start_ns = int(start_ns)
+        self._epochs = [(0, self.start_ns)]
+
+    def follow_wall_clock(self, k: int, wall_ns: int) -> bool:
+        """Realtime: `wall_ns` = the system-clock time (ns) of sample k, the next to be published. If its stamp
+        start + k·T is more than REANCHOR_NS behind it, samples k, k+1, ... are stamped wall_ns + (j − k)·T from
+        now on (a new epoch; commands answering earlier samples still decode, `command`). True when re-anchored."""
+        if wall_ns - (self.start_ns + k * self.period_ns) <= REANCHOR_NS:
+            return False
+        self.start_ns = int(wall_ns) - int(k) * self.period_ns
+        self._epochs = (self._epochs + [(int(k), self.start_ns)])[-MAX_EPOCHS:]
+        self.reanchors += 1
+        return True
+
+    def sample_of_stamp(self, stamp_ns: int):
+        """Realtime: the index k of the published sample stamped stamp_ns, or None (not a sample's stamp, or not
+        published yet, or from an epoch no longer kept). Newest epoch first."""
+        end = self.published_step
+        for first, start in reversed(self._epochs):
+            k, rest = divmod(stamp_ns - start, self.period_ns)
+            if rest == 0 and first <= k <= end:
+                return int(k)
+            end = first - 1
+        return None
 
     def advance(self, periods: int = 1) -> None:
         """Integrate `periods` control periods with the goal currents in force (zero-order hold)."""
@@ -341,8 +379,7 @@ class DriverCore:
         if self.lockstep:
             outcome = CommandOutcome(answers=True)
         else:
-            k, rest = divmod(stamp_ns - self.start_ns, self.period_ns)
-            sample = int(k) if rest == 0 and 0 <= k <= self.published_step else None
+            sample = self.sample_of_stamp(stamp_ns)
             outcome = CommandOutcome(answers=sample == self.published_step and not self.ahead, sample=sample)
         self._write(kind, value if kind == "current" else value / self.k_t, outcome)
         return outcome
@@ -445,6 +482,6 @@ class DriverCore:
     def driver_status(self) -> dict:
         return {"mode": self.config.mode, "motor_model": self.config.motor_model, "rate_hz": self.config.rate_hz,
                 "steps": self.plant.steps, "sim_time_s": self.plant.time_s, "skipped_periods": self.skipped_periods,
-                "accepted_commands": self.accepted,
+                "stamp_reanchors": self.reanchors, "accepted_commands": self.accepted,
                 "rejected_commands": int(sum(self.rejections.values())), "rejections": dict(self.rejections),
                 "command_timeouts": self.timeouts}

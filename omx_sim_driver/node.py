@@ -53,6 +53,9 @@ from .driver import (CATCH_UP_BUDGET_S, MODES, XM430_CURRENT_LIMIT_A, AnswerLate
 from .servo import MOTOR_MODELS, ConfigError
 
 INTERFACES = ("dynamixel", "ros2_control")
+#: ns: a system-clock reading for the stamps' drift check counts only when the two monotonic readings around it are
+#: closer than this (a preemption between them would fake a drift)
+WALL_READ_NS = 100_000
 #: ROBOTIS-GIT/open_manipulator (jazzy): open_manipulator_bringup/config/omx/hardware_controller_manager.yaml,
 #: `update_rate: 100  # Hz` (the older config/om_x/ file had 1000)
 ROS2_CONTROL_RATE_HZ = 100.0
@@ -125,7 +128,7 @@ class DriverNode(Node):
         gc.collect()
         gc.freeze()                      # start-up objects out of the collector's way: shorter GIL pauses
         self.priority_status = runtime.set_scheduling(self.realtime_priority, self.time_slice)
-        self.core.start_ns = self.get_clock().now().nanoseconds   # sample k at ROS (wall) time start + k T
+        self.core.start_clock(self.get_clock().now().nanoseconds)   # sample k at ROS (wall) time start + k T
         self.scheduler = PeriodScheduler(self.core.period_ns, time.monotonic_ns())
         self.publish_state()
 
@@ -244,6 +247,15 @@ class DriverNode(Node):
         """Realtime: integrate the periods due at this wall-clock time, publish the newest (ros2_control: then write
         the newest command and integrate the period after it, see the module docstring)."""
         due = self.scheduler.due(now_ns)
+        if due:
+            # the sample's system-clock time (time.time_ns: the node's ROS clock is the system clock in realtime),
+            # read between two monotonic readings so that a preemption cannot fake a drift; a drift beyond
+            # REANCHOR_NS re-anchors the stamps, and the bytes made ahead carry the old stamp
+            before, wall, after = time.monotonic_ns(), time.time_ns(), time.monotonic_ns()
+            k = self.scheduler.done
+            if after - before < WALL_READ_NS and self.core.follow_wall_clock(
+                    k, wall - ((before + after) // 2 - self.scheduler.start_ns - k * self.core.period_ns)):
+                self._ready = None
         if due and self.ros2_control:
             self.core.tick(due, now_ns + self._catch_up_ns, time.monotonic_ns)
             self.state_pub.publisher.publish(self.state_message())
@@ -251,7 +263,7 @@ class DriverNode(Node):
             self.core.integrate_ahead()
         elif due:
             ready = self.core.tick(due, now_ns + self._catch_up_ns, time.monotonic_ns)
-            msg = self._ready if ready else self.state_message()
+            msg = self._ready if ready and self._ready is not None else self.state_message()
             self._ready = None
             self.state_pub.publisher.publish(msg)
 

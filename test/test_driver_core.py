@@ -146,6 +146,33 @@ def test_realtime_only_the_first_answer_to_the_newest_sample_integrates_ahead():
     assert core.tick(2) is False and core.step_index == 3                        # a missed tick: one more period
 
 
+def test_realtime_stamps_follow_the_system_clock_when_it_drifts_from_the_schedule():
+    """The stamps are start + k·T on the monotonic schedule (issue 11's sample clock). When the system clock the
+    node reads runs ahead of that by more than REANCHOR_NS (1 ms; one CI run saw ~5 ms/s), samples from the next one
+    on are stamped from the system clock again (a new epoch, counted); commands answering samples of the earlier
+    epoch still decode to their sample; a drift within 1 ms, or a system clock behind, changes nothing (the
+    stamps stay increasing)."""
+    from omx_sim_driver.driver import REANCHOR_NS
+    core = realtime_core()
+    core.tick(1)
+    assert core.follow_wall_clock(2, 5_000 + 2_000_000 + REANCHOR_NS) is False       # within 1 ms: kept
+    assert core.follow_wall_clock(2, 5_000 + 2_000_000 - 50_000_000) is False        # a clock behind: not followed
+    core.tick(1)
+    assert core.published_stamp_ns == 5_000 + 2_000_000
+    drifted = 5_000 + 3_000_000 + 7_500_000                # sample 3 read 7.5 ms later on the system clock
+    assert core.follow_wall_clock(3, drifted) is True and core.reanchors == 1
+    core.tick(1)
+    assert core.published_step == 3 and core.sample()[0] == core.published_stamp_ns == drifted
+    core.tick(1)
+    assert core.sample()[0] == drifted + 1_000_000                                     # the period grid again
+    assert core.command("current", NAMES, [0.1] * 4, 5_000 + 2_000_000).sample == 2    # the old epoch's sample 2
+    assert core.command("current", NAMES, [0.1] * 4, drifted).sample == 3
+    newest = core.command("current", NAMES, [0.1] * 4, drifted + 1_000_000)
+    assert newest.sample == 4 and newest.answers
+    assert core.command("current", NAMES, [0.1] * 4, 5_000 + 4_000_000).sample is None   # old grid, new samples
+    assert core.driver_status()["stamp_reanchors"] == 1
+
+
 def test_delay_histogram_percentiles_within_one_bin_of_numpy():
     rng = np.random.default_rng(1)
     delays = (rng.lognormal(np.log(4e5), 0.5, 20_000)).astype(np.int64)          # ~0.4 ms, ns
