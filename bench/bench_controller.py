@@ -15,8 +15,9 @@ The figures come from the driver itself (its diagnostics, issue 4's definition):
 command at the driver's callback − the stamp (sample time) of the state it answers, p50 / p99 / p99.9 / max,
 answers later than one period, and the fraction of published states without an answer. Only the two loop
 processes run during a phase (this process listens to diagnostics at 2 Hz), so nothing else shares the
-2 cores; with `--busy`, one CPU-bound process (a Python busy loop) runs beside them through every phase. Targets: controller p99 within 1.2x the echo's in every round (issue 11); p99 <= 1 ms, <= 0.1 %
-unanswered (issue 4).
+2 cores; with `--busy`, one CPU-bound process (a Python busy loop) runs beside them through every phase.
+Targets: controller p99 within 1.2x the echo's in every round (issue 11); p99 <= 1 ms, <= 0.1 % unanswered
+(issue 4).
 On a loaded machine the realtime driver misses periods (it then integrates two with one command:
 an effective 500 Hz loop) and the controller may warn that its gains are unstable at that rate.
 """

@@ -81,8 +81,8 @@ CATCH_UP_BUDGET_S = 1e-3
 #: Realtime: the stamps are start + k·T on the monotonic schedule; when the system (ROS) clock runs ahead of that
 #: by more than this (a step or a slew of the system clock), the stamps are re-anchored to the system clock at the
 #: next published sample (`DriverCore.follow_wall_clock`): the bus samples on the wall clock, and a controller
-#: judges a state's age by its own clock (one CI run saw the two drift apart by ~5 ms/s: every state looked
-#: 20-35 ms old at an outside subscriber while the driver kept its schedule). A system clock that falls behind is
+#: judges a state's age by its own clock (in one CI run every state looked 5-35 ms old at an outside subscriber,
+#: growing ~5 ms/s: consistent with the two clocks drifting apart, not proven). A system clock that falls behind is
 #: not followed: the stamps stay increasing, and states that look younger than they are stop nothing.
 REANCHOR_NS = 1_000_000
 #: Earlier stamp epochs kept for decoding commands that answer samples published before a re-anchor.
@@ -264,8 +264,7 @@ class DriverCore:
         self.robot = robot
         self.lockstep = cfg.mode == "lockstep"
         self.period_ns = int(round(1e9 / cfg.rate_hz))
-        self.start_ns = int(start_ns)
-        self._epochs = [(0, self.start_ns)]      # realtime: (first sample index, start_ns) of each stamp epoch
+        self._epochs = [(0, int(start_ns))]      # (first sample index, start_ns) of each stamp epoch, newest last
         self.reanchors = 0                       # realtime: re-anchors of the stamps to the system clock
         self.k_t = servos.torque_constant
         self._current_bound = ABSURD_FACTOR * servos.current_limit_a
@@ -298,10 +297,14 @@ class DriverCore:
         ahead); lockstep: stamp_ns."""
         return self.stamp_ns if self.lockstep else self.start_ns + self.published_step * self.period_ns
 
+    @property
+    def start_ns(self) -> int:
+        """Stamp of sample 0 on the current epoch's grid: sample k (of this epoch) is stamped start_ns + k·T."""
+        return self._epochs[-1][1]
+
     def start_clock(self, start_ns: int) -> None:
         """Realtime: sample k is stamped start_ns + k·T (ns, system clock) from now on (k counts from 0 here)."""
-        self.start_ns = int(start_ns)
-        self._epochs = [(0, self.start_ns)]
+        self._epochs = [(0, int(start_ns))]
 
     def follow_wall_clock(self, k: int, wall_ns: int) -> bool:
         """Realtime: `wall_ns` = the system-clock time (ns) of sample k, the next to be published. If its stamp
@@ -309,8 +312,7 @@ class DriverCore:
         now on (a new epoch; commands answering earlier samples still decode, `command`). True when re-anchored."""
         if wall_ns - (self.start_ns + k * self.period_ns) <= REANCHOR_NS:
             return False
-        self.start_ns = int(wall_ns) - int(k) * self.period_ns
-        self._epochs = (self._epochs + [(int(k), self.start_ns)])[-MAX_EPOCHS:]
+        self._epochs = (self._epochs + [(int(k), int(wall_ns) - int(k) * self.period_ns)])[-MAX_EPOCHS:]
         self.reanchors += 1
         return True
 
