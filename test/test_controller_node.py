@@ -656,21 +656,24 @@ def stamp_of(msg):
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def test_start_up_answers_a_fresh_state_first_not_one_delivered_late(launch):
+@pytest.mark.parametrize("old_ms", [300, 2])
+def test_start_up_answers_a_fresh_state_first_not_one_delivered_late(launch, old_ms):
     """Issue 11 (the first command within one period of the first state): a new reader may get its first states
-    late (measured ~190-340 ms old in some start-ups of the realtime loop). With wall-clock stamps the controller
-    passes over first states older than START_MAX_AGE_NS = 5 ms (`startup_skipped_states` in diagnostics, one log
-    line) and answers a fresh one first: here 0.3 s of states stamped 300 ms ago, then fresh ones; no command
-    answers an old one. Diagnostics give the first answer's split (`first_answer_state_age_ms`, `first_answer_ms`)."""
+    late (0.4-1.3 ms, in some start-ups of the realtime loop ~190-340 ms old). With wall-clock stamps the controller
+    passes over first states older than START_MAX_AGE_NS = 0.5 ms (`startup_skipped_states` in diagnostics, one log
+    line) and answers a fresh one first: here 0.3 s of states stamped `old_ms` ago (300 ms; 2 ms, which the
+    earlier 5 ms limit let through: a first command two periods late), then fresh ones; no command answers an
+    old one. Diagnostics give the first answer's split (`first_answer_state_age_ms`, `first_answer_ms`)."""
     for attempt in range(3):
-        proc = launch("omx_controller", "--ros-args", "-r", f"__ns:=/fresh{attempt}", "-p", "fallback_gains:=false")
-        probe = ControllerProbe(f"/fresh{attempt}")
+        ns = f"/fresh{old_ms}_{attempt}"
+        proc = launch("omx_controller", "--ros-args", "-r", f"__ns:={ns}", "-p", "fallback_gains:=false")
+        probe = ControllerProbe(ns)
         try:
             assert wait_for_log(proc, "ready", 30.0), proc.stderr
             assert probe.wait_for_subscribers(probe.states, timeout=20.0)
             old = set()
             for _ in range(30):                               # 0.3 s, within START_WAIT_S of the first
-                old.add(probe.publish_state(np.zeros(4), stamp_ns=probe.now_ns() - 300_000_000))
+                old.add(probe.publish_state(np.zeros(4), stamp_ns=probe.now_ns() - old_ms * 1_000_000))
                 probe.spin(0.01)
             fresh = set()
             assert probe.retry_until(lambda: fresh.add(probe.publish_state(np.zeros(4))),
@@ -681,7 +684,7 @@ def test_start_up_answers_a_fresh_state_first_not_one_delivered_late(launch):
             values = loop_values(probe, lambda v: int(v["answered_states"]) >= 1)
             skipped = int(values["startup_skipped_states"])
             # the controller's own split of its first answer: that state's age when read (one of the fresh ones,
-            # not 300 ms), and the time from reading it to its command sent (ms, both)
+            # not a 300 ms old one), and the time from reading it to its command sent (ms, both)
             assert 0.0 <= float(values["first_answer_state_age_ms"]) < 300.0, values
             assert float(values["first_answer_ms"]) > 0.0, values
             if skipped:
@@ -696,7 +699,7 @@ def test_start_up_answers_a_fresh_state_first_not_one_delivered_late(launch):
         print(f"attempt {attempt}: none of the old states reached the controller, run again")
     else:
         pytest.fail("in 3 start-ups no old state reached the controller: nothing measured")
-    print(f"passed over {skipped} of the 30 old states at start-up")
+    print(f"passed over {skipped} states at start-up: old ones, and fresh ones that came > 0.5 ms after their stamp")
 
 
 def test_start_up_with_only_late_states_answers_after_the_start_wait(launch):

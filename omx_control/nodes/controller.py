@@ -93,7 +93,7 @@ CONTROLLER_NAME = "pdgc_controller"
 MAX_TRAJECTORY_START_OFFSET_S = 60.0  # a trajectory stamped further from the samples' time is refused
 GAIN_RANGE = (1e-9, 1e6)   # descriptor range of kp, kd (> 0); validate() checks finiteness too
 WALL_CLOCK_AGE_NS = 1_000_000_000   # stamps within this of the node's clock at the first sample are on its clock
-START_MAX_AGE_NS = 5_000_000   # the first state answered is at most this old (wall-clock stamps: realtime drivers)...
+START_MAX_AGE_NS = 500_000     # the first state answered is at most this old (wall-clock stamps: realtime drivers)...
 START_WAIT_S = 0.5             # ... unless none is for this long after the first one arrived (then the first comes)
 
 
@@ -517,11 +517,14 @@ class Controller(Node):
         return clock.now().nanoseconds if clock.ros_time_is_active else time.time_ns()
 
     def _obsolete_at_start(self, age_ns):
-        """Start-up: is this first valid state too old to be the first one answered? A new reader may get its first
-        states from the middleware late, in a burst (measured here: the first states ~190-340 ms old in some
-        start-ups, then fresh ones every period): answering one is a command for an obsolete state. So with
-        wall-clock stamps (|age| < WALL_CLOCK_AGE_NS) the first answer waits for a state at most START_MAX_AGE_NS
-        old, for at most START_WAIT_S; stamps on another clock (a lockstep driver's sample time) are not judged."""
+        """Start-up: is this first valid state too old to be the first one answered? A new reader gets its first
+        states from the middleware late: measured here, the first ones 0.4-1.3 ms after their stamp (in some
+        start-ups ~190-340 ms, in a burst), then 0.15-0.3 ms a few states later, when the receive path has warmed
+        up. Answering one of those first is a command for an obsolete state: it put the first command 1.4-5 ms
+        after its state's sample time at the driver (bench_loop_stress start-ups). So with wall-clock stamps
+        (|age| < WALL_CLOCK_AGE_NS) the first answer waits for a state at most START_MAX_AGE_NS = 0.5 ms old (half
+        a period at 1 kHz: one that came with the usual delivery delay), for at most START_WAIT_S; stamps on
+        another clock (a lockstep driver's sample time) are not judged."""
         if abs(age_ns) >= WALL_CLOCK_AGE_NS or age_ns <= START_MAX_AGE_NS:
             return False
         if self._first_arrival is None:
