@@ -24,6 +24,7 @@ an effective 500 Hz loop) and the controller may warn that its gains are unstabl
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import subprocess
@@ -32,7 +33,8 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+sys.path[:0] = [str(REPO / "test"), str(REPO)]
+from helpers.hog import cpu_hog  # noqa: E402  (no ROS, no conftest: this bench sets up its own domain)
 BIN = Path(sys.executable).parent
 NAMES = ["joint1", "joint2", "joint3", "joint4"]
 
@@ -232,24 +234,18 @@ def main():
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     rclpy.init()
     rounds = []
-    hog = None
     try:
         costs = tick_cost()
-        if args.busy:
-            hog = subprocess.Popen([sys.executable, "-c", "while True: pass"], stdin=subprocess.DEVNULL,
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-        phase = Phase(args, logs, env)
-        step = [0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483]
-        for k in range(args.rounds):
-            echo = phase.run(f"echo{k}", [sys.executable, str(Path(__file__).resolve()), "--echo"], [])
-            controller = phase.run(f"controller{k}", [str(BIN / "omx_controller"), "--ros-args", "--params-file",
-                                                      str(REPO / "config" / "controller.yaml"), "-p",
-                                                      f"time_slice:={args.time_slice}"], [step, [0.0] * 4])
-            rounds.append({"echo": echo, "controller": controller})
+        with cpu_hog() if args.busy else contextlib.nullcontext():
+            phase = Phase(args, logs, env)
+            step = [0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483]
+            for k in range(args.rounds):
+                echo = phase.run(f"echo{k}", [sys.executable, str(Path(__file__).resolve()), "--echo"], [])
+                controller = phase.run(f"controller{k}", [str(BIN / "omx_controller"), "--ros-args", "--params-file",
+                                                          str(REPO / "config" / "controller.yaml"), "-p",
+                                                          f"time_slice:={args.time_slice}"], [step, [0.0] * 4])
+                rounds.append({"echo": echo, "controller": controller})
     finally:
-        if hog is not None:
-            hog.kill()
-            hog.wait()
         rclpy.try_shutdown()
 
     print(f"bench_controller: realtime driver at {args.rate:g} Hz, {args.rounds} rounds of {args.duration:g} s per "

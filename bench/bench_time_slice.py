@@ -16,6 +16,7 @@ periods more than 1 ms late, and per busy profile the ratios default / nodes' sl
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -24,7 +25,8 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+sys.path[:0] = [str(REPO / "test"), str(REPO)]
+from helpers.hog import cpu_hog  # noqa: E402  (no ROS, no conftest)
 
 PROFILES = {"callback": (0.0, 150.0), "tick": (200.0, 100.0)}     # (spin µs, work µs)
 
@@ -65,19 +67,11 @@ def child(spin_us: float, work_us: float, slice_s: float, seconds: float) -> Non
 
 def run_case(cpu: int, profile: str, slice_s: float, busy: bool, seconds: float) -> dict:
     spin, work = PROFILES[profile]
-    hog = None
-    if busy:
-        hog = subprocess.Popen([sys.executable, "-c", "while True: pass"], stdin=subprocess.DEVNULL,
-                               preexec_fn=lambda: os.sched_setaffinity(0, {cpu}))
-    try:
+    with cpu_hog(cpu=cpu) if busy else contextlib.nullcontext():
         time.sleep(0.2)
         out = subprocess.run([sys.executable, __file__, "--child", str(spin), str(work), str(slice_s), str(seconds)],
                              capture_output=True, text=True, timeout=seconds + 60,
                              preexec_fn=lambda: os.sched_setaffinity(0, {cpu}))
-    finally:
-        if hog is not None:
-            hog.kill()
-            hog.wait()
     if out.returncode != 0:
         raise SystemExit(f"bench_time_slice: the loop failed:\n{out.stderr}")
     return json.loads(out.stdout.strip().splitlines()[-1])

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from conftest import BIN, REPO, Probe, Proc
+from helpers.hog import cpu_hog  # noqa: F401  (re-exported: `from helpers.loop_harness import cpu_hog`)
 
 from omx_control.ros.wire import JointStateWire
 
@@ -42,18 +43,6 @@ CONTROLLER_YAML = REPO / "config" / "controller.yaml"
 ECHO = REPO / "bench" / "bench_controller.py"   # its --echo node: answers each state with zero current, nothing else
 FLOOD = REPO / "test" / "helpers" / "flood.py"
 KT = 1.78
-
-
-@contextmanager
-def cpu_hog(workdir: Path | None = None):
-    """One CPU-bound process (a Python busy loop) for the duration of the block."""
-    proc = subprocess.Popen([sys.executable, "-c", "while True: pass"], stdin=subprocess.DEVNULL,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    try:
-        yield proc
-    finally:
-        proc.kill()
-        proc.wait()
 
 
 class StateLog:
