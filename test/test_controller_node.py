@@ -693,7 +693,9 @@ def test_start_up_answers_a_fresh_state_first_not_one_delivered_late(launch, old
             probe.close()
         assert proc.stop() == 0
         # the best-effort states sent before the controller's reader had matched the probe's writer are lost (seen
-        # once in a full run: none of the 30 reached it): that run measured nothing, run it again
+        # once in a full run: none of the 30 reached it): that run measured nothing, run it again. (skipped also
+        # counts fresh states that came > 0.5 ms late, so such a run is not always caught; with the 5 ms limit the
+        # 2 ms case failed at once.)
         if skipped:
             break
         print(f"attempt {attempt}: none of the old states reached the controller, run again")
