@@ -520,7 +520,7 @@ class Controller(Node):
         """Start-up: is this first valid state too old to be the first one answered? A new reader gets its first
         states from the middleware late: measured here, the first ones 0.4-1.3 ms after their stamp (in some
         start-ups ~190-340 ms, in a burst), then 0.15-0.3 ms a few states later, when the receive path has warmed
-        up. Answering one of those first is a command for an obsolete state: it put the first command 1.4-5 ms
+        up. Answering one of those first is a command for an obsolete state: it put the first command 0.9-5 ms
         after its state's sample time at the driver (bench_loop_stress start-ups). So with wall-clock stamps
         (|age| < WALL_CLOCK_AGE_NS) the first answer waits for a state at most START_MAX_AGE_NS = 0.5 ms old (half
         a period at 1 kHz: one that came with the usual delivery delay), for at most START_WAIT_S; stamps on
