@@ -24,6 +24,7 @@ within one period, no rate warnings.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import tempfile
 import time
@@ -189,10 +190,7 @@ def main():
 
 def run_loads(args, workdir, scheduling, summary):
     for load in args.loads:
-        hog = cpu_hog() if load == "busy" else None
-        if hog is not None:
-            hog.__enter__()
-        try:
+        with cpu_hog() if load == "busy" else contextlib.nullcontext():
             if args.trials:
                 rows, missed_goals, codes = floods(load, args.trials, workdir / f"flood_{load}", scheduling)
                 for kind in ("baseline", "flood"):
@@ -209,9 +207,6 @@ def run_loads(args, workdir, scheduling, summary):
                 summary.append(f"  {load:4s} {args.startups} start-ups, worst (medians where named): " + ", ".join(
                     f"{k} {v:.3g}" for k, v in worst.items()) + "; start-ups with " + ", ".join(
                     f"{k}: {v}" for k, v in failed.items()) + f"; with a rate / gain warning: {warned}")
-        finally:
-            if hog is not None:
-                hog.__exit__(None, None, None)
 
 
 if __name__ == "__main__":
