@@ -34,6 +34,7 @@ from rclpy.utilities import remove_ros_args
 from omx_control.bags.writer import (DEFAULT_CHUNK_PERIOD_S, BagError, BagWriter, make_qos,
                                      reindex)
 from omx_control.errors import ConfigError
+from omx_control.ros.log import NodeLog
 from omx_control.cli.args import OneLineParser
 
 PROGRAM = "omx_recorder"
@@ -67,6 +68,7 @@ class Recorder(Node):
 
     def __init__(self, bag: BagWriter, topics, duration_s: float = 0.0) -> None:
         super().__init__(self.NODE_NAME)
+        self.log = NodeLog(self.get_logger())   # ~7 µs a line (rclpy's ~0.35 ms): the recorder takes 1 kHz topics
         self.bag = bag
         self.waiting = {self.resolve_topic_name(t): t for t in topics}   # resolved name → as given
         self.error = None
@@ -91,7 +93,7 @@ class Recorder(Node):
             msgtype = publishers[0].topic_type
             del self.waiting[topic]
             if not self.bag.knows_type(msgtype):
-                self.get_logger().warning(f"{topic}: type {msgtype} unknown to the Jazzy typestore: not recorded")
+                self.log.warning(f"{topic}: type {msgtype} unknown to the Jazzy typestore: not recorded")
                 continue
             try:
                 self.bag.add_topic(topic, msgtype, offered_qos(publishers))
@@ -108,7 +110,7 @@ class Recorder(Node):
 
             self._subscriptions_by_topic[topic] = self.create_subscription(
                 runtime.message_type(msgtype), topic, on_message, matching_qos(publishers), raw=True)
-            self.get_logger().info(f"recording {topic} ({msgtype})")
+            self.log.info(f"recording {topic} ({msgtype})")
             self._silent.add(topic)
         if not self.waiting and not self._all_subscribed:
             self._all_subscribed = True

@@ -58,6 +58,7 @@ from omx_control.config import config_path
 from omx_control.errors import ConfigError
 from omx_control.joint_io import JointInputError, JointOrder
 from omx_control.model import load_robot
+from omx_control.ros.log import NodeLog
 from omx_control.ros.wire import FIELDS, Sample
 from omx_control.references import ReferenceSchedule
 from omx_control.timing import DelayHistogram, only_match
@@ -149,6 +150,7 @@ class Controller(Node):
 
     def __init__(self):
         super().__init__(self.NODE_NAME)
+        self.log = NodeLog(self.get_logger())   # ~7 µs a line: its lines come from the loop's thread
         robot_name = declare(self, "robot", controller_defaults()["robot"],
                              "robot model: config/robots name or YAML path", read_only=True)
         try:
@@ -283,8 +285,8 @@ class Controller(Node):
         # in force when "ready" is logged
         self.priority_status = runtime.set_scheduling(self.realtime_priority, self.time_slice)
         if "refused" in self.priority_status:
-            self.get_logger().warning(f"realtime_priority {self.priority_status}")
-        self.get_logger().info(
+            self.log.warning(f"realtime_priority {self.priority_status}")
+        self.log.info(
             f"ready: law {self.law_name}, robot {self.robot.name}, output {self.interface} on {self.output_topic()}, "
             f"kp {self.kp.tolist()}, kd {self.kd.tolist()}")
         # everything alive now (model, rclpy, numpy) is never scanned again by the cyclic GC, so a
@@ -339,7 +341,7 @@ class Controller(Node):
         if low:
             detail = ", ".join(f"{self.names[i]} kp {self.kp[i]:g} <= {self.gain_bound[i]:.4f}"
                                for i in low)
-            self.get_logger().warning(
+            self.log.warning(
                 f"pd_desired_gravity gains below the seed 001 eq. 23 bound Kp_i > Σ_j max|∂g_i/∂q_j| "
                 f"({detail} N·m/rad): the equilibrium may not be unique or at the goal")
 
@@ -559,7 +561,7 @@ class Controller(Node):
         """Run apply(t) now, or at the first sample if none came yet; log a refusal (one line)."""
         if self._epoch_ns is None:
             self._pending_goal = (apply, what)
-            self.get_logger().info(f"{what} received before any joint_states: applied at the first")
+            self.log.info(f"{what} received before any joint_states: applied at the first")
             return
         try:
             apply(self._now())
@@ -567,7 +569,7 @@ class Controller(Node):
             self._refuse(topic, f"{exc} ({what})")
             return
         self._goal_while_stale = self._stale
-        self.get_logger().info(f"{what} accepted")
+        self.log.info(f"{what} accepted")
 
     def _refuse(self, topic, reason):
         """A refused goal / goal_pose / trajectory message: logged at once, at most once a second per topic
@@ -661,14 +663,14 @@ class Controller(Node):
         events, self._events = self._events, []
         for level, text in events:  # one call site per severity (rclpy requires it)
             if level == "warn":
-                self.get_logger().warning(text)
+                self.log.warning(text)
             else:
-                self.get_logger().info(text)
+                self.log.info(text)
         now = time.monotonic()
         if (self._last_arrival is not None and not self._stale
                 and now - self._last_arrival > self.stale_timeout):
             self._stale, self._stale_since = True, self._last_arrival
-            self.get_logger().warning(f"no joint_states for {now - self._last_arrival:.3f} s "
+            self.log.warning(f"no joint_states for {now - self._last_arrival:.3f} s "
                                       f"(stale_timeout {self.stale_timeout:g} s): commanding stopped")
         self._count_gaps()
         self._judge_rate()
@@ -730,13 +732,13 @@ class Controller(Node):
         if check.stable:
             if self._fallback is not None:
                 self.kp, self.kd, self._fallback = self.kp_configured, self.kd_configured, None
-                self.get_logger().info(f"{text}: back to the configured gains")
+                self.log.info(f"{text}: back to the configured gains")
             elif pending or flipped:
-                self.get_logger().info(text)
+                self.log.info(text)
             return
         if not self.use_fallback:
             if pending or flipped:
-                self.get_logger().warning(text + ": the arm will oscillate; raise the driver rate or lower kd "
+                self.log.warning(text + ": the arm will oscillate; raise the driver rate or lower kd "
                                                  "(fallback_gains is off)")
             return
         kp, kd = stability.fallback_gains(self.kp_configured, self.kd_configured, rate, self.inertia_min,
@@ -746,7 +748,7 @@ class Controller(Node):
         self.kp, self.kd = kp, kd
         self._fallback = (rate, delay, fallback.spectral_radius)
         self.fallback_switches += 1
-        self.get_logger().warning(
+        self.log.warning(
             f"{text}: switched to fallback gains kp {np.round(kp, 4).tolist()}, kd {np.round(kd, 4).tolist()} "
             f"(same damping ratio, lower bandwidth; spectral radius {fallback.spectral_radius:.4f} here) until "
             "the loop's timing allows the configured gains")

@@ -75,6 +75,8 @@ from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
+from omx_control.ros import log as _log  # noqa: E402
+from omx_control.ros.log import NodeLog  # noqa: E402,F401  (re-exported)
 from omx_control.ros.scheduling import (  # noqa: E402,F401  (the nodes' scheduling, re-exported)
     TIME_SLICE_DOC, TIME_SLICE_S, request_time_slice, set_realtime_priority, set_scheduling)
 from omx_control.ros.wire import (  # noqa: E402
@@ -91,7 +93,7 @@ __all__ = [
     "COMMAND_QOS", "Float64ArrayPublisher", "Float64ArrayReader", "GOAL_QOS", "JointStatePublisher",
     "JointStateSubscription", "LATCHED_QOS", "NEWEST_QOS",
     "SAMPLE_HISTORY_S", "SENSOR_QOS", "Sample", "StartupInterrupt",
-    "ThrottledWarnings", "subscribe_bounded", "subscribe_joint_states",
+    "NodeLog", "ThrottledWarnings", "subscribe_bounded", "subscribe_joint_states",
     "declare", "install_startup_handlers", "joint_state", "message_type", "ns_to_stamp", "request_exit",
     "TIME_SLICE_DOC", "TIME_SLICE_S", "request_time_slice", "run_node", "sample_qos", "set_realtime_priority",
     "set_scheduling", "stamp_to_ns", "stop_requested",
@@ -268,7 +270,8 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
                 exe = SingleThreadedExecutor()
             exe.add_node(node)
             hook = spin_hook if spin_hook is not None else getattr(node, "on_spin", None)
-            _warm_logging()
+            if not _log.DIRECT:
+                _warm_logging()          # rclpy's logger it is: pay its first-call cost before the loop
             _state.phase = _SPINNING
         except StartupInterrupt as exc:
             _state.phase = _STOPPING
@@ -879,7 +882,7 @@ class ThrottledWarnings:
         if level not in ("warn", "error", "info"):
             raise ValueError(f"level {level!r}: expected 'warn', 'error' or 'info'")
         self.level = level
-        self._logger = node.get_logger()
+        self._logger = NodeLog(node.get_logger())
         self._logged_at: dict[str, float] = {}
         self._timer = node.create_timer(self.period, self.flush,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -920,7 +923,6 @@ class ThrottledWarnings:
         self._emit("\n".join(lines))
 
     def _emit(self, line: str) -> None:
-        # one call site per severity: rclpy refuses a call site whose severity changes
         if self.level == "warn":
             self._logger.warning(line)
         elif self.level == "error":
