@@ -296,7 +296,8 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
 
 
 def _warm_logging() -> None:
-    """Pay rclpy's first-log cost now, not in the first warning of the 1 kHz loop.
+    """Pay rclpy's first-log cost now, not in the first warning of the 1 kHz loop (only when `NodeLog` has to
+    use rclpy's logger: see omx_control.ros.log).
 
     rclpy's logger locates its caller with inspect.getframeinfo, whose first call scans every
     loaded module (~10-15 ms here); later calls ~0.2-0.3 ms. Scanning once after the node's imports
@@ -908,7 +909,7 @@ class ThrottledWarnings:
 
     def flush(self) -> None:
         """Log every reason noted since the last flush, in one log call (a flood of many kinds of bad input
-        costs one line a period, not one per kind: each rclpy log call holds the executor ~0.3 ms).
+        costs one line a period, not one per kind; through `NodeLog`, ~9 µs a line, rclpy's logger ~0.4 ms).
         Called by the timer; callable directly."""
         if not self._counts:
             return
