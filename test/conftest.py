@@ -307,10 +307,24 @@ class Probe:
             if self.poll_period is None:
                 self.executor.spin_once(timeout_sec=0.02)
                 continue
-            # a light observer: wake every poll_period, handle what is ready (keep-last readers hold the newest)
+            # a light observer: wake every poll_period, handle what is ready (keep-last readers hold the newest),
+            # and stop at the first empty wait: 20 blind spin_once calls a wake-up (~0.15 ms each) cost this
+            # process ~30 % of a core beside the 1 kHz loop it observes
             self._stop.wait(self.poll_period)
             for _ in range(20):
-                self.executor.spin_once(timeout_sec=0.0)
+                if not self._handle_one_ready():
+                    break
+
+    def _handle_one_ready(self) -> bool:
+        """spin_once(timeout_sec=0), telling whether there was anything to handle."""
+        from rclpy.executors import ShutdownException, TimeoutException
+        try:
+            handler, _, _ = self.executor.wait_for_ready_callbacks(timeout_sec=0.0)
+        except (ShutdownException, TimeoutException):
+            return False
+        handler()
+        handler.result()                     # raises what the callback raised, as spin_once does
+        return True
 
     @staticmethod
     def qos(depth: int = 100, *, latched: bool = False) -> Any:
