@@ -39,23 +39,28 @@ from helpers.loop_harness import GOAL, HOLD, RealtimeLoop, cpu_hog  # noqa: E402
 
 
 def window(loop, flood, target):
-    """One 1 s window (flood or not) while the arm holds `target`: the figures of that window."""
-    start = {}
+    """One 1 s window (flood or not) while the arm holds `target`: the figures of that window (a flood's window
+    ends with its last message, before its node leaves the graph)."""
+    start, end = {}, {}
 
     def begin():
         start["before"] = loop.loop_status()
         loop.reset_statistics()
         start["t0"] = loop.now_ns()
+
+    def finish():
+        end["t1"] = loop.now_ns()
+        end["bus"] = loop.fresh_bus(end["t1"])
+        end["after"] = loop.loop_status()
     if flood:
-        summary = loop.flood(duration=1.0, rate=100.0, on_start=begin)
+        summary = loop.flood(duration=1.0, rate=100.0, on_start=begin, on_end=finish)
     else:
         begin()
         time.sleep(1.0)
+        finish()
         summary = {"messages": 0}
     before, t0 = start["before"], start["t0"]
-    t1 = loop.now_ns()
-    bus = loop.fresh_bus(t1)
-    after = loop.loop_status()
+    t1, bus, after = end["t1"], end["bus"], end["after"]
     seconds = (int(bus["ticks"]) + int(bus["missed_periods"])) / 1000.0
     return {"messages": summary["messages"],
             "answered %": 100.0 * (1.0 - float(bus["unanswered_fraction"])),
@@ -67,14 +72,17 @@ def window(loop, flood, target):
             "delay": after.get("command_delay_periods", "?"), "gains": after.get("gains", "?")}
 
 
+EXTRA = {"driver_args": (), "controller_args": ()}     # --driver-param / --controller-param, after the scheduling's
+
+
 def node_args(scheduling):
     """RealtimeLoop's extra node arguments: none (config/*.yaml: normal scheduling, time_slice 0.5 ms), the
-    kernel's default slice (time_slice 0), or the fifo priorities."""
-    if scheduling == "normal":
-        return {}
-    if scheduling == "default-slice":
-        return {"driver_args": ("-p", "time_slice:=0.0"), "controller_args": ("-p", "time_slice:=0.0")}
-    return {"driver_args": ("-p", "realtime_priority:=40"), "controller_args": ("-p", "realtime_priority:=30")}
+    kernel's default slice (time_slice 0), or the fifo priorities; then the command line's own."""
+    args = {"normal": {"driver_args": (), "controller_args": ()},
+            "default-slice": {"driver_args": ("-p", "time_slice:=0.0"), "controller_args": ("-p", "time_slice:=0.0")},
+            "fifo": {"driver_args": ("-p", "realtime_priority:=40"),
+                     "controller_args": ("-p", "realtime_priority:=30")}}[scheduling]
+    return {k: v + EXTRA[k] for k, v in args.items()}
 
 
 def floods(load, trials, workdir, scheduling):
@@ -176,7 +184,13 @@ def main():
                         help="normal: config/*.yaml as shipped (realtime_priority 0, time_slice 0.5 ms); "
                              "default-slice: time_slice 0 (the kernel's slice); fifo: SCHED_FIFO, driver "
                              "realtime_priority 40, controller 30; several: compared in one run (default normal)")
+    parser.add_argument("--driver-param", action="append", default=[], metavar="NAME:=VALUE",
+                        help="one more driver parameter for every loop (repeatable), e.g. spin_wait:=0.0")
+    parser.add_argument("--controller-param", action="append", default=[], metavar="NAME:=VALUE",
+                        help="one more controller parameter for every loop (repeatable)")
     args = parser.parse_args()
+    EXTRA["driver_args"] = tuple(a for p in args.driver_param for a in ("-p", p))
+    EXTRA["controller_args"] = tuple(a for p in args.controller_param for a in ("-p", p))
     workdir = Path(tempfile.mkdtemp(prefix="bench_loop_stress_"))
     print(f"bench_loop_stress: realtime driver 1 kHz + controller (config/*.yaml); logs in {workdir}")
     summary = []

@@ -89,31 +89,35 @@ def wait_still(loop, target, tolerance=1e-4, hold_s=0.3, timeout_s=10.0):
     deviation measures what disturbed the arm, not how far it still had to go. Returns whether it got there."""
     def still():
         _, _, q, _ = loop.window(loop.now_ns() - int(hold_s * 1e9))
-        return len(q) >= 10 and float(np.abs(q - target).max()) < tolerance   # "sampled": a state every 10 ms
+        return len(q) >= 10 and float(np.abs(q - target).max()) < tolerance   # "sampled": a state every 10-15 ms
     return loop.probe.wait_until(still, timeout_s, interval=0.05)
 
 
 def answered_window(loop, flood):
     """One window while the arm holds: a flood of 100 messages on each of the 6 input topics paced at 100/s (after
-    the flood process has started and matched; ~1 s, longer when a loaded host slows the flood process) or 1 s
-    without; (answered fraction of the published samples, answered, published, wall ns of start and end)."""
-    start = {}
+    the flood process has started and matched, and ending before it leaves; ~1 s, longer when a loaded host slows
+    the flood process) or 1 s without; (answered fraction of the published samples, answered, published, wall ns
+    of start and end)."""
+    window = {}
 
     def begin():
         loop.reset_statistics()
-        start["t0"] = loop.now_ns()
+        window["t0"] = loop.now_ns()
+
+    def end():
+        window["t1"] = loop.now_ns()
+        window["bus"] = loop.fresh_bus(window["t1"])
     if flood:
-        summary = loop.flood(duration=1.0, rate=100.0, on_start=begin)
+        summary = loop.flood(duration=1.0, rate=100.0, on_start=begin, on_end=end)
         assert summary["messages"] == 600, summary          # the flood's count is fixed, its duration is not
         print(f"flood of {summary['messages']} messages in {summary['seconds']:.2f} s")
     else:
         begin()
         time.sleep(1.0)
-    t1 = loop.now_ns()
-    bus = loop.fresh_bus(t1)
-    answered = int(bus["answered_samples"])
-    published = int(bus["ticks"])
-    return answered / published, answered, published, start["t0"], t1
+        end()
+    answered = int(window["bus"]["answered_samples"])
+    published = int(window["bus"]["ticks"])
+    return answered / published, answered, published, window["t0"], window["t1"]
 
 
 def test_flood_of_malformed_messages_on_every_input_keeps_the_loop(tmp_path, load):

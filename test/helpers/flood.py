@@ -9,7 +9,8 @@ serialized once up front and published as bytes, so the flood process itself cos
 Nothing it sends is a usable message: each kind must be refused by the node that reads it. It waits until
 every topic has a subscriber (with --go-on-stdin it then prints ``flood: ready`` and waits for a line on
 stdin), prints ``flood: start`` and, when done, one JSON line ``flood: {...}`` with the
-count sent per topic and kind, then exits 0.
+count sent per topic and kind (with --go-on-stdin it then waits for a second line, so that a measurement of the
+flood ends before the graph change of this node leaving), then exits 0.
 
 Kinds (JointState topics: joint_states, goal_current, goal_effort, goal): NaN / inf values, an unknown, a
 duplicate, an empty or a 5000-character name, 1000 joints, 65 joints, names and values of different lengths,
@@ -196,6 +197,8 @@ def main(argv=None):
             time.sleep(delay)
     print("flood: " + json.dumps({"messages": sum(sent.values()), "seconds": time.monotonic() - start,
                                   "sent": dict(sent)}), flush=True)
+    if args.go_on_stdin:
+        sys.stdin.readline()          # stay matched until told: the measurement ends before this node leaves
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

@@ -276,9 +276,11 @@ class RealtimeLoop:
         assert self.probe.wait_until(future.done, 10.0) and future.result().success
         self.probe.node.destroy_client(client)
 
-    def flood(self, duration=1.0, rate=100.0, topics=None, on_start=None):
+    def flood(self, duration=1.0, rate=100.0, topics=None, on_start=None, on_end=None):
         """Run test/helpers/flood.py: its process starts and matches first (its start-up costs a core for
-        ~1 s here: not part of the flood), then `on_start()` (e.g. reset the statistics) and the flood itself.
+        ~1 s here: not part of the flood), then `on_start()` (e.g. reset the statistics), the flood itself,
+        `on_end()` once its last message is out (e.g. read the statistics) while the flood's node is still
+        matched (its leaving is a graph change that costs the loop too: not part of the flood), and its exit.
         Returns its summary (messages sent per topic and kind)."""
         argv = [sys.executable, str(FLOOD), "--duration", str(duration), "--rate", str(rate), "--go-on-stdin"]
         if topics:
@@ -294,15 +296,24 @@ class RealtimeLoop:
                 on_start()
             proc.stdin.write("go\n")
             proc.stdin.flush()
-            stdout, _ = proc.communicate(timeout=60.0 + duration)
+            summary = None
+            while summary is None:
+                line = proc.stdout.readline()
+                assert line, ("the flood ended without its summary", out.seek(0) or out.read()[-2000:])
+                if line.startswith("flood: {"):
+                    summary = json.loads(line[len("flood: "):])
+            if on_end is not None:
+                on_end()
+            proc.stdin.write("done\n")
+            proc.stdin.flush()
+            proc.communicate(timeout=60.0)
         finally:
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
             out.close()
-        assert proc.returncode == 0, stdout
-        line = [x for x in stdout.splitlines() if x.startswith("flood: {")][-1]
-        return json.loads(line[len("flood: "):])
+        assert proc.returncode == 0, (proc.returncode, out.name)
+        return summary
 
     def logs(self):
         return "\n".join(f"--- {p.argv[0]}\n{p.stderr[-3000:]}" for p in self.procs)
