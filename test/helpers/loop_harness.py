@@ -22,6 +22,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -297,11 +298,16 @@ class RealtimeLoop:
             proc.stdin.write("go\n")
             proc.stdin.flush()
             summary = None
-            while summary is None:
-                line = proc.stdout.readline()
-                assert line, ("the flood ended without its summary", out.seek(0) or out.read()[-2000:])
-                if line.startswith("flood: {"):
-                    summary = json.loads(line[len("flood: "):])
+            watchdog = threading.Timer(60.0 + duration, proc.kill)   # a flood that hangs ends its readline (EOF)
+            watchdog.start()
+            try:
+                while summary is None:
+                    line = proc.stdout.readline()
+                    assert line, ("the flood ended without its summary", out.seek(0) or out.read()[-2000:])
+                    if line.startswith("flood: {"):
+                        summary = json.loads(line[len("flood: "):])
+            finally:
+                watchdog.cancel()
             if on_end is not None:
                 on_end()
             proc.stdin.write("done\n")
