@@ -68,7 +68,7 @@ class Recorder(Node):
 
     def __init__(self, bag: BagWriter, topics, duration_s: float = 0.0) -> None:
         super().__init__(self.NODE_NAME)
-        self.log = NodeLog(self.get_logger())   # ~7 µs a line (rclpy's ~0.35 ms): the recorder takes 1 kHz topics
+        self.log = NodeLog(self.get_logger())   # ~9 µs a line (rclpy's ~0.4 ms): the recorder takes 1 kHz topics
         self.bag = bag
         self.waiting = {self.resolve_topic_name(t): t for t in topics}   # resolved name → as given
         self.error = None

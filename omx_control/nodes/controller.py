@@ -150,7 +150,7 @@ class Controller(Node):
 
     def __init__(self):
         super().__init__(self.NODE_NAME)
-        self.log = NodeLog(self.get_logger())   # ~7 µs a line: its lines come from the loop's thread
+        self.log = NodeLog(self.get_logger())   # ~9 µs a line (rclpy's ~0.4 ms): its lines come from the loop's thread
         robot_name = declare(self, "robot", controller_defaults()["robot"],
                              "robot model: config/robots name or YAML path", read_only=True)
         try:
@@ -671,7 +671,7 @@ class Controller(Node):
                 and now - self._last_arrival > self.stale_timeout):
             self._stale, self._stale_since = True, self._last_arrival
             self.log.warning(f"no joint_states for {now - self._last_arrival:.3f} s "
-                                      f"(stale_timeout {self.stale_timeout:g} s): commanding stopped")
+                             f"(stale_timeout {self.stale_timeout:g} s): commanding stopped")
         self._count_gaps()
         self._judge_rate()
 
@@ -739,7 +739,7 @@ class Controller(Node):
         if not self.use_fallback:
             if pending or flipped:
                 self.log.warning(text + ": the arm will oscillate; raise the driver rate or lower kd "
-                                                 "(fallback_gains is off)")
+                                        "(fallback_gains is off)")
             return
         kp, kd = stability.fallback_gains(self.kp_configured, self.kd_configured, rate, self.inertia_min,
                                           delay=delay)

@@ -1,12 +1,13 @@
-"""A node's logger at the cost of rcutils, not of rclpy's Python wrapper (issue 11: floods of bad input).
+"""A node's logger at the cost of rcutils, not of rclpy's Python wrapper (issue 11: the loop's thread).
 
 rclpy's ``node.get_logger().warning(text)`` spends its time in Python before it reaches rcutils: it builds a
 `CallerId` with ``inspect.getframeinfo`` (which reads the caller's source lines through linecache), turns the
-severity into an enum and looks up its filter context. Measured here (bench/bench_logging.py): ~0.35 ms a call
-and ~16 ms for the first one of a process, against ~7 µs for the same line through rcutils directly. The
-controller and the driver log from their executor thread, so each of those milliseconds is a millisecond in
-which a 1 kHz state waits: a flood of a dozen kinds of bad goals, each refused with its own line, cost the loop
-a few percent of its samples.
+severity into an enum and looks up its filter context. Measured here (bench/bench_logging.py): ~0.43 ms a call
+and ~17 ms for the first one of a process, against ~9 µs for the same line through rcutils directly. The
+controller and the driver log from their executor thread, so a state that comes meanwhile waits: after the first
+answer (the start-up line), at a gain switch or a stale stop, and for each refused goal (one line a second per
+topic and reason). In bench_loop_stress's flood windows the difference was within their scatter: the refusals
+were already throttled (`runtime.ThrottledWarnings`).
 
 `NodeLog(node.get_logger())` has the logger's ``info`` / ``warning`` / ``error`` and hands the line to rcutils
 (``rclpy_logging_rcutils_log``, the call rclpy's logger ends in) with the caller's function, file and line read
@@ -37,7 +38,7 @@ _INFO, _WARN, _ERROR = int(LoggingSeverity.INFO), int(LoggingSeverity.WARN), int
 
 
 class NodeLog:
-    """``info`` / ``warning`` / ``error`` of an rclpy logger (``node.get_logger()``), ~7 µs a line (see module)."""
+    """``info`` / ``warning`` / ``error`` of an rclpy logger (``node.get_logger()``), ~9 µs a line (see module)."""
 
     def __init__(self, logger) -> None:
         self.logger = logger
