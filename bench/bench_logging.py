@@ -5,9 +5,9 @@
 
 Each run is a fresh process running this file (the first line of a process is the costly one for rclpy's logger:
 its caller lookup reads source through linecache) with one node, /rosout enabled as in the nodes, stderr to a pipe
-drained by this process. Per logger: the first line, then `--lines` lines of ~120 characters, each with its own text (the
-controller's refusals do not repeat). Prints per run and logger the first line and the median / p99 / max of the
-rest (µs), and the ratios rclpy / NodeLog. No asserts on time.
+drained by this process. Per logger: the first line, then `--lines` lines of ~120 characters, each with its own
+text (the controller's refusals do not repeat). Prints per run and logger the first line and the median / p99 / max
+of the rest (µs), and the ratios rclpy / NodeLog. No asserts on time.
 """
 from __future__ import annotations
 

@@ -64,8 +64,10 @@ def test_node_log_writes_rclpys_record_with_the_callers_function_and_line_and_ho
     assert out["direct"], "this rclpy (Jazzy 7.1.x) has rclpy_logging_rcutils_log: the fast path must be in use"
     assert out["returns"] == [True, True, True, False, False, True]
     lines = SCRIPT.splitlines()
-    first = lines.index('    return [log.info("an info line"), log.warning("a warning line"), log.error("an error line")]') + 1
-    still = lines.index('    return [log.info("not shown"), log.warning("not shown either"), log.error("an error still")]') + 1
+
+    def line_of(text):                   # 1-based line of the statement of SCRIPT that starts with `text`
+        return next(k for k, line in enumerate(lines, 1) if line.startswith(text))
+    first, still = line_of('    return [log.info("an info line")'), line_of('    return [log.info("not shown")')
     expected = [(20, "an info line", "refuse_goal", first), (30, "a warning line", "refuse_goal", first),
                 (40, "an error line", "refuse_goal", first), (40, "an error still", "quiet", still)]
     assert [(r["level"], r["msg"], r["function"], r["line"]) for r in out["records"]] == expected
