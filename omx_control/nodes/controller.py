@@ -661,7 +661,7 @@ class Controller(Node):
     def housekeeping(self):
         """Slow steady timer: stale detection, deferred log lines, sample-rate stability check."""
         events, self._events = self._events, []
-        for level, text in events:  # one call site per severity (rclpy requires it)
+        for level, text in events:
             if level == "warn":
                 self.log.warning(text)
             else:

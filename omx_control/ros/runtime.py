@@ -75,8 +75,7 @@ from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from omx_control.ros import log as _log  # noqa: E402
-from omx_control.ros.log import NodeLog  # noqa: E402,F401  (re-exported)
+from omx_control.ros.log import DIRECT as _DIRECT_LOG, NodeLog  # noqa: E402,F401  (NodeLog re-exported)
 from omx_control.ros.scheduling import (  # noqa: E402,F401  (the nodes' scheduling, re-exported)
     TIME_SLICE_DOC, TIME_SLICE_S, request_time_slice, set_realtime_priority, set_scheduling)
 from omx_control.ros.wire import (  # noqa: E402
@@ -270,7 +269,7 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
                 exe = SingleThreadedExecutor()
             exe.add_node(node)
             hook = spin_hook if spin_hook is not None else getattr(node, "on_spin", None)
-            if not _log.DIRECT:
+            if not _DIRECT_LOG:
                 _warm_logging()          # rclpy's logger it is: pay its first-call cost before the loop
             _state.phase = _SPINNING
         except StartupInterrupt as exc:
