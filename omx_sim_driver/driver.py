@@ -126,7 +126,7 @@ class PeriodScheduler:
     def reset_statistics(self) -> None:
         """Counters and jitter from now on (the schedule itself is kept)."""
         self.ticks = self.missed = self.longest_miss = 0
-        self.jitter = DelayHistogram()
+        self.jitter.reset()
         self._base = self.done
 
     @property
@@ -180,7 +180,7 @@ class AnswerLatency:
         """Count from now on: answers to `newest_sample` (the one out at the reset) and later samples only, so
         that the answered samples never exceed the samples published since the reset (answers still in flight
         for older samples are not counted)."""
-        self.latency = DelayHistogram()
+        self.latency.reset()
         self.answers = self.late = 0
         self._from = int(newest_sample)
 

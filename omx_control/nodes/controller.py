@@ -61,7 +61,7 @@ from omx_control.model import load_robot
 from omx_control.ros.log import NodeLog
 from omx_control.ros.wire import FIELDS, Sample
 from omx_control.references import ReferenceSchedule
-from omx_control.timing import DelayHistogram, only_match
+from omx_control.timing import DelayHistogram, median_step, only_match, ring_gaps
 
 try:  # seed 001 eq. 23 bound (lead's module)
     from omx_control.model.gain_bounds import proportional_gain_bounds
@@ -461,7 +461,10 @@ class Controller(Node):
         if self.states.wire is not None:                  # the fast path's reader (loaded from numba's cache here)
             data = self.states.wire.encode(0, 0, q, zero, zero)
             self.states.wire.read_into(data, self._state_limits, self._state_buf, self._state_stamp)
-        self.lags_recent = DelayHistogram()
+        self.lags_recent.reset()
+        # the sample-step kernels of the housekeeping (loaded from numba's cache here)
+        ring_gaps(self._stamps, RATE_WINDOW, 1)
+        median_step(self._stamps, RATE_WINDOW, 0, RATE_SPAN_NS, 16)
         # the first verdict on the rate (scipy's expm and eig, first calls ~10 ms) is paid here, not in the loop
         stability.check_sample_rate(self.robot, q, self.kp, self.kd, 1000.0, law=self.law_name, delay=1.5)
         self._u_ring[0] = np.inf
@@ -682,17 +685,8 @@ class Controller(Node):
         count = min(self._stamp_count, RATE_WINDOW)
         new = min(self._stamp_count - self._gaps_counted_at, count - 1)
         self._gaps_counted_at = self._stamp_count
-        if new <= 0:
-            return
-        ring = np.roll(self._stamps, -(self._stamp_count % RATE_WINDOW))[-count:] if count == RATE_WINDOW \
-            else self._stamps[:count]
-        steps = np.diff(ring)
-        positive = steps[steps > 0]
-        if positive.size == 0:
-            return
-        period = positive.min()
-        recent = steps[-new:]
-        self.sample_gaps += int(np.maximum(np.rint(recent[recent > 0] / period) - 1, 0).sum())
+        if new > 0:
+            self.sample_gaps += ring_gaps(self._stamps, self._stamp_count, new)
 
     def _judge_rate(self):
         """Stability of the gains at the loop's measured timing (housekeeping, 10 Hz): the answered rate and
@@ -761,8 +755,8 @@ class Controller(Node):
         lags = self.lags_recent
         if rate is None or lags.count < ECHO_MIN:
             return self._delay_measured
-        self.lags_recent = DelayHistogram()
         (p90,) = lags.percentiles_s(90)
+        lags.reset()
         # at least one period: at ros2_control's 100 Hz a command waits a period for the next update (issue 13)
         return min(max(1, int(MAX_DELAY_S * rate)), max(0, int(round(p90 * rate)) - 1))
 
@@ -775,13 +769,8 @@ class Controller(Node):
         newest = int(self._stamps[(self._stamp_count - 1) % RATE_WINDOW])
         if newest - self._answering_since_ns < RATE_SETTLE_NS:
             return None
-        stamps = np.sort(self._stamps[:count])
-        recent = stamps[stamps >= newest - RATE_SPAN_NS]
-        steps = np.diff(recent if recent.size >= 17 else stamps[-17:])
-        steps = steps[steps > 0]
-        if steps.size < 16:
-            return None
-        return 1e9 / float(np.median(steps))
+        step = median_step(self._stamps, count, newest, RATE_SPAN_NS, 16)
+        return 1e9 / step if step > 0.0 else None
 
     # ------------------------------------------------------------------ diagnostics (1 Hz)
     def publish_diagnostics(self):
@@ -820,7 +809,7 @@ class Controller(Node):
         }
         values.update(sorted(self.warnings.totals.items()))      # refusals and bad input, by reason
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        self.ages = DelayHistogram()
+        self.ages.reset()
         array = DiagnosticArray(status=[status])
         array.header.stamp = self._clock.now().to_msg()
         self.diagnostics_pub.publish(array)
