@@ -35,6 +35,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO / "test"), str(REPO)]
 from helpers.hog import cpu_hog  # noqa: E402  (no ROS, no conftest: this bench sets up its own domain)
+from helpers.service import call_service  # noqa: E402
 BIN = Path(sys.executable).parent
 NAMES = ["joint1", "joint2", "joint3", "joint4"]
 
@@ -66,7 +67,9 @@ def echo_main():
 def tick_cost(samples=5000):
     """Per-call cost (ns) of the controller's joint_states callback (bytes in, as its raw subscription gets
     them: decode + law + both publishes) and of the echo's (message in: its conversion is not counted),
-    in-process (same rclpy context, no subscribers)."""
+    in-process (same rclpy context, no subscribers); and of the controller's two timer callbacks, which run in
+    the tick's thread (a state arriving meanwhile waits): `housekeeping` (10 Hz) after every 100th state and
+    `publish_diagnostics` (1 Hz) after every 250th."""
     import numpy as np
     from rclpy.node import Node
     from rclpy.serialization import serialize_message
@@ -96,6 +99,11 @@ def tick_cost(samples=5000):
             start = time.perf_counter_ns()
             callback(arg)
             times[k] = time.perf_counter_ns() - start
+            for timer, period in (("housekeeping", 100), ("publish_diagnostics", 250)):
+                if name == "controller" and k % period == period - 1:
+                    start = time.perf_counter_ns()
+                    getattr(controller, timer)()
+                    costs.setdefault(timer, []).append(time.perf_counter_ns() - start)
         costs[name] = times[samples // 10:]
     controller.destroy_node()
     echo_node.destroy_node()
@@ -155,6 +163,12 @@ class Phase:
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)
 
+        def wait_until(predicate, seconds):
+            end = time.monotonic() + seconds
+            while not predicate() and time.monotonic() < end:
+                spin_for(0.05)
+            return predicate()
+
         args = self.args
         try:
             launch("driver", [str(BIN / "omx_driver"), "--ros-args", "-p", f"rate:={args.rate}",
@@ -172,9 +186,7 @@ class Phase:
             reset = node.create_client(Trigger, "/omx_driver/reset_statistics")
             if not reset.wait_for_service(timeout_sec=10.0):
                 raise SystemExit("bench_controller: /omx_driver/reset_statistics not available")
-            future = reset.call_async(Trigger.Request())
-            while not future.done():
-                spin_for(0.05)
+            call_service(reset, Trigger.Request(), wait_until)
             if goals:
                 while goal.get_subscription_count() == 0:
                     spin_for(0.05)
@@ -261,6 +273,8 @@ def main():
     cost_c, cost_e = percentiles(costs["controller"]), percentiles(costs["echo"])
     row("controller on_joint_states", cost_c)
     row("echo callback", cost_e)
+    row("controller housekeeping (10 Hz)", percentiles(costs["housekeeping"][5:]))
+    row("controller diagnostics (1 Hz)", percentiles(costs["publish_diagnostics"][2:]))
     print(f"  in the loop, at the driver: command arrival − state stamp, ms ({args.duration:g} s after a 2 s warm-up"
           f" and ~/reset_statistics):")
     print(head + f" {'late':>7s} {'unanswered':>10s} {'missed periods':>14s}")

@@ -30,6 +30,7 @@ import numpy as np
 
 from conftest import BIN, REPO, Probe, Proc
 from helpers.hog import cpu_hog  # noqa: F401  (re-exported: `from helpers.loop_harness import cpu_hog`)
+from helpers.service import call_service
 
 from omx_control.ros.wire import JointStateWire
 
@@ -273,8 +274,7 @@ class RealtimeLoop:
         from std_srvs.srv import Trigger
         client = self.probe.node.create_client(Trigger, "/omx_driver/reset_statistics")
         assert client.wait_for_service(timeout_sec=10.0), "no ~/reset_statistics"
-        future = client.call_async(Trigger.Request())
-        assert self.probe.wait_until(future.done, 10.0) and future.result().success
+        assert call_service(client, Trigger.Request(), self.probe.wait_until).success
         self.probe.node.destroy_client(client)
 
     def flood(self, duration=1.0, rate=100.0, topics=None, on_start=None, on_end=None):
