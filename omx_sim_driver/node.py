@@ -93,7 +93,12 @@ class DriverNode(Node):
         self.create_service(Trigger, "~/reboot", self.on_reboot)
         self.create_service(SetBool, "~/torque_enable", self.on_torque_enable)
         self.create_service(Trigger, "~/reset_statistics", self.on_reset_statistics)
-        self.create_timer(1.0 / self.diagnostics_rate, self.publish_diagnostics, clock=steady)
+        # diagnostics (~0.25 ms here) share the loop's thread: in realtime, while commands come, they run right after
+        # the next applied one, the next sample time most of a period away (runtime.DeferredWork)
+        self._applied_ns = None          # realtime: monotonic ns of the last command that answered a sample
+        self.deferred = runtime.DeferredWork(self._commanded)
+        self.create_timer(1.0 / self.diagnostics_rate, lambda: self.deferred.request(self.publish_diagnostics),
+                          clock=steady)
         self.scheduler = None
         self._catch_up_ns = int(CATCH_UP_BUDGET_S * 1e9)
         self._spin_ns = int(min(self.spin_wait, 0.5 / self.core.config.rate_hz) * 1e9)
@@ -267,6 +272,11 @@ class DriverNode(Node):
             self._ready = None
             self.state_pub.publisher.publish(msg)
 
+    def _commanded(self) -> bool:
+        """Realtime: did a command answer a sample within runtime.DEFER_MAX_S? (Then diagnostics wait for the next.)"""
+        return (self.scheduler is not None and self._applied_ns is not None
+                and time.monotonic_ns() - self._applied_ns <= runtime.DEFER_MAX_S * 1e9)
+
     def on_watch(self) -> None:
         """Lockstep: no answer within command_timeout -> integrate with the last command; before the first
         valid command, republish the waiting state (at least every 0.1 s, for late-joining controllers)."""
@@ -298,6 +308,9 @@ class DriverNode(Node):
             if outcome.answers:
                 self.core.integrate_ahead()
                 self._ready = self.state_message()
+                self._applied_ns = arrival_ns
+                if self.deferred.pending:
+                    self.deferred.run()
         if outcome.reason is not None:
             self.warnings.note(f"goal_{kind} rejected: {outcome.reason}", outcome.detail)
         if outcome.notice is not None:

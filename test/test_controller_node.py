@@ -841,15 +841,15 @@ def test_fast_path_answers_byte_for_byte_as_the_general_path_and_leaves_other_st
 
 def test_timer_work_runs_after_the_next_answer_while_states_come_and_at_once_when_they_stop():
     """Issue 11, the tick's thread: the housekeeping (10 Hz) and diagnostics (1 Hz) timers share it, so their work
-    (`Controller._defer`) waits for the next answer while valid states keep coming (one within DEFER_MAX_S =
+    (`runtime.DeferredWork`) waits for the next answer while valid states keep coming (one within DEFER_MAX_S =
     20 ms), and runs right after that answer's command and reference are out; asked twice meanwhile, it runs once.
     With no state for longer than DEFER_MAX_S, stale states, or none answered yet, it runs at once."""
     import time
 
     import rclpy
 
-    from omx_control.nodes import controller as module
     from omx_control.nodes.controller import Controller
+    from omx_control.ros.runtime import DEFER_MAX_S
     rclpy.init(args=["--ros-args", "--params-file", str(GAINS / "paper_ise.yaml"), "-p", "time_slice:=0.0",
                      "-p", "stale_timeout:=60.0"], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     try:
@@ -858,33 +858,33 @@ def test_timer_work_runs_after_the_next_answer_while_states_come_and_at_once_whe
         for pub in (node.pub_current, node.pub_reference):
             pub.publisher.publish = lambda data, topic=pub.publisher.topic_name: events.append(topic)
         work = lambda: events.append("work")                     # noqa: E731
-        node._defer(work)
+        node.deferred.request(work)
         assert events == ["work"]                                # nothing answered yet: at once
         base = time.time_ns()
         q, zero = np.array([0.0, -1.0, 0.3, 0.7]), np.zeros(4)
         answer = lambda k: node.states._deliver(_state_bytes(q, zero, zero, base + k * 1_000_000))   # noqa: E731
         answer(0)
         events.clear()
-        node._defer(work)
-        node._defer(work)
+        node.deferred.request(work)
+        node.deferred.request(work)
         assert events == []                                      # waits for the next answer
         answer(1)
         assert events == [node.pub_current.publisher.topic_name, node.pub_reference.publisher.topic_name, "work"]
         events.clear()
         answer(2)
         assert "work" not in events                              # ran once
-        node._last_arrival = time.monotonic() - 1.5 * module.DEFER_MAX_S
+        node._last_arrival = time.monotonic() - 1.5 * DEFER_MAX_S
         events.clear()
-        node._defer(work)
+        node.deferred.request(work)
         assert events == ["work"]                                # no state for 30 ms: at once
         answer(3)
         node._stale = True
         events.clear()
-        node._defer(work)
+        node.deferred.request(work)
         assert events == ["work"]                                # stale states are not answered: at once
-        # the timers go through _defer
+        # the timers go through the deferred work
         node._stale, deferred = False, []
-        node._defer = deferred.append
+        node.deferred.request = deferred.append
         for timer in node.timers:
             timer.callback()
         assert deferred == [node.housekeeping, node.publish_diagnostics]

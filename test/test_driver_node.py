@@ -700,3 +700,47 @@ def _bus_value(diagnostics, key, probe, condition=lambda v: True, timeout=10.0):
         return None
     assert probe.wait_until(lambda: value() is not None and condition(value()), timeout), (key, value())
     return value()
+
+
+def test_realtime_diagnostics_wait_for_the_next_applied_command_while_commands_come():
+    """Issue 11, the loop's thread: the diagnostics timer's work (~0.25 ms) goes through `runtime.DeferredWork`. In
+    realtime, with a command that answered a sample within DEFER_MAX_S (20 ms), it runs right after the next
+    applied one (its period integrated ahead); before any command, or 20 ms after the last, at once."""
+    import rclpy
+
+    from omx_control.ros.runtime import DEFER_MAX_S
+    from omx_control.ros.wire import Sample
+    from omx_sim_driver.node import DriverNode
+    rclpy.init(args=["--ros-args", "-p", "mode:=realtime", "-p", "rate:=1000.0", "-p", "time_slice:=0.0"],
+               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    try:
+        node = DriverNode()
+        events = []
+        node.publish_diagnostics = lambda: events.append("diagnostics")
+        node.deferred.request(node.publish_diagnostics)
+        assert events == ["diagnostics"]                 # no clock, no command yet: at once
+        for _ in range(3):
+            node.on_spin()                               # the third spin starts the sample clock
+        assert node.scheduler is not None
+        zero, empty = np.zeros(4), np.zeros(0)
+
+        def answer():
+            sec, nanosec = divmod(node.core.published_stamp_ns, 1_000_000_000)
+            node._command("current", Sample(sec, nanosec, "", NAMES, empty, empty, zero))
+            events.append("command")
+
+        answer()
+        events.clear()
+        node.deferred.request(node.publish_diagnostics)
+        node.deferred.request(node.publish_diagnostics)
+        assert events == []                              # a command answered just now: waits
+        node.on_tick(node.scheduler.next_deadline_ns)    # the next sample
+        answer()
+        assert events == ["diagnostics", "command"]      # right after the command was applied, once
+        node._applied_ns -= int(1.5 * DEFER_MAX_S * 1e9)
+        events.clear()
+        node.deferred.request(node.publish_diagnostics)
+        assert events == ["diagnostics"]                 # no command for 30 ms: at once
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()

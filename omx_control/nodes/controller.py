@@ -10,7 +10,7 @@ effort_controllers/JointGroupEffortController named effort_controller; it has no
 them would only delay the loop; they are counted as skipped. The law, the references and the
 stability check live in `omx_control.laws`, `.references` and `.stability`; this node only
 converts messages, keeps the parameters and logs (never before a sample's command is out: log lines
-and the timers' work, which shares the tick's thread, run after an answer, see `_defer`).
+and the timers' work, which shares the tick's thread, run after an answer, see `runtime.DeferredWork`).
 
 Loop timing: the rate of the answered samples (median stamp step over the last 0.2 s, from 0.5 s
 after the first answer) and how many periods late the commands act (a state's effort is the torque
@@ -97,7 +97,6 @@ GAIN_RANGE = (1e-9, 1e6)   # descriptor range of kp, kd (> 0); validate() checks
 WALL_CLOCK_AGE_NS = 1_000_000_000   # stamps within this of the node's clock at the first sample are on its clock
 START_MAX_AGE_NS = 500_000     # the first state answered is at most this old (wall-clock stamps: realtime drivers)...
 START_WAIT_S = 0.5             # ... unless none is for this long after the first one arrived (then the first comes)
-DEFER_MAX_S = 0.02             # timer work waits for the next answer while states came within this (`_defer`)
 
 
 def controller_defaults():
@@ -239,7 +238,9 @@ class Controller(Node):
         self._goal_while_stale = False
         self._stamp_check = True       # stamps comparable with our clock (decided at sample 1)
         self._pending_goal = None      # goal received before the first sample
-        self._deferred = []            # timer callbacks waiting for the next answer (`_defer`)
+        # the timers' work (housekeeping 10 Hz, ~0.03-0.05 ms; diagnostics 1 Hz, ~0.4-0.5 ms here) shares the tick's
+        # thread: while states are answered it runs right after the next answer (runtime.DeferredWork)
+        self.deferred = runtime.DeferredWork(self._answering)
         self._events = []              # log lines recorded in the tick, written by the timer
         self._clock = self.get_clock()
         self.ages = DelayHistogram()        # age of the answered states (now − stamp), since diagnostics
@@ -281,8 +282,8 @@ class Controller(Node):
                                       lambda reason, topic=topic: self._refuse(topic, reason), max_joints)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._timer = self.create_timer(0.1, lambda: self._defer(self.housekeeping), clock=steady)
-        self.create_timer(1.0, lambda: self._defer(self.publish_diagnostics), clock=steady)
+        self._timer = self.create_timer(0.1, lambda: self.deferred.request(self.housekeeping), clock=steady)
+        self.create_timer(1.0, lambda: self.deferred.request(self.publish_diagnostics), clock=steady)
         self._warm_up()
         # after the start-up (imports, kernels, warm-up) at normal scheduling: the executor and DDS threads from here,
         # in force when "ready" is logged
@@ -405,25 +406,15 @@ class Controller(Node):
         self.pub_reference.publish(sec, nanosec, qd, dqd, u)
         self._t_last, self._q_last = t, q
         self._record(stamp_ns, age_ns, u)
-        if self._deferred:
-            self._run_deferred()
+        if self.deferred.pending:
+            self.deferred.run()
         return True
 
-    def _defer(self, work):
-        """The timers' callbacks (housekeeping 10 Hz, ~0.03-0.05 ms; diagnostics 1 Hz, ~0.4-0.5 ms here) share the
-        tick's thread: run at the timer's moment, one would delay a state that arrives meanwhile. While states are
-        being answered (a valid one within DEFER_MAX_S, not stale) `work` runs right after the next answer instead,
-        when its command is out and the next state is most of a period away; else now."""
-        if work not in self._deferred:
-            self._deferred.append(work)
-        if (self._epoch_ns is None or self._stale or self._last_arrival is None
-                or time.monotonic() - self._last_arrival > DEFER_MAX_S):
-            self._run_deferred()
-
-    def _run_deferred(self):
-        work, self._deferred = self._deferred, []
-        for call in work:
-            call()
+    def _answering(self):
+        """Are states being answered (a valid one within runtime.DEFER_MAX_S, not stale)? Then the timers' work
+        waits for the next answer."""
+        return (self._epoch_ns is not None and not self._stale and self._last_arrival is not None
+                and time.monotonic() - self._last_arrival <= runtime.DEFER_MAX_S)
 
     def output_topic(self):
         """The resolved topic the commands go to under the current command_interface."""

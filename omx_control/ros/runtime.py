@@ -90,7 +90,7 @@ except (ImportError, AttributeError):  # pragma: no cover
 
 __all__ = [
     "COMMAND_QOS", "Float64ArrayPublisher", "Float64ArrayReader", "GOAL_QOS", "JointStatePublisher",
-    "JointStateSubscription", "LATCHED_QOS", "NEWEST_QOS",
+    "DEFER_MAX_S", "DeferredWork", "JointStateSubscription", "LATCHED_QOS", "NEWEST_QOS",
     "SAMPLE_HISTORY_S", "SENSOR_QOS", "Sample", "StartupInterrupt",
     "NodeLog", "ThrottledWarnings", "subscribe_bounded", "subscribe_joint_states",
     "declare", "install_startup_handlers", "joint_state", "message_type", "ns_to_stamp", "request_exit",
@@ -857,7 +857,34 @@ class Float64ArrayReader:
         return values, None
 
 
-# --------------------------------------------------------------------------- throttled warnings
+# --------------------------------------------------------------------------- timer work beside a loop
+#: Timer work waits for the loop's next event while the loop had one within this (`DeferredWork`).
+DEFER_MAX_S = 0.02
+
+
+class DeferredWork:
+    """Timer callbacks (diagnostics, housekeeping) of a node whose loop runs in the same thread: run at the
+    timer's moment, one delays a loop message that arrives meanwhile (a state to answer, a command to apply).
+    ``request(work)`` (from the timer) runs `work` at once unless `active()` — the loop had an event within
+    DEFER_MAX_S — and keeps it otherwise (once, however often asked) for ``run()``, which the loop calls right
+    after its event (a command sent, a command applied), where the next one is most of a period away."""
+
+    def __init__(self, active: Callable[[], bool]) -> None:
+        self._active = active
+        self.pending: list = []
+
+    def request(self, work: Callable[[], Any]) -> None:
+        if work not in self.pending:
+            self.pending.append(work)
+        if not self._active():
+            self.run()
+
+    def run(self) -> None:
+        work, self.pending = self.pending, []
+        for call in work:
+            call()
+
+
 class ThrottledWarnings:
     """Warnings that cost a dict update in the hot path and are logged by a slow timer.
 
