@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import REPO, Probe, Proc, set_parameters_request
+from helpers.service import call_service
 from omx_control.domains import hold_domain
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import SetParameters
@@ -147,9 +148,7 @@ class Loop:
 
     def set(self, **values):
         assert self.set_client.wait_for_service(timeout_sec=10.0)
-        future = self.set_client.call_async(set_parameters_request(**values))
-        assert self.probe.wait_until(future.done, 10.0)
-        results = future.result().results
+        results = call_service(self.set_client, set_parameters_request(**values), self.probe.wait_until).results
         assert all(r.successful for r in results), [r.reason for r in results]
 
     def now(self):

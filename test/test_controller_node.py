@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import REPO, Probe, Proc, set_parameters_request
+from helpers.service import call_service
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import SetParameters
@@ -97,9 +98,7 @@ class ControllerProbe(Probe):
     def set_parameters(self, **values):
         """Set parameters on the controller; returns the list of SetParametersResult."""
         assert self.set_client.wait_for_service(timeout_sec=10.0)
-        future = self.set_client.call_async(set_parameters_request(**values))
-        assert self.wait_until(future.done, 10.0)
-        return future.result().results
+        return call_service(self.set_client, set_parameters_request(**values), self.wait_until).results
 
 
 @pytest.fixture(scope="module")

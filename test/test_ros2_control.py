@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import yaml
 from conftest import REPO, Probe, Proc
+from helpers.service import call_service
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -119,8 +120,7 @@ class StandInLoop:
         from std_srvs.srv import Trigger
         client = self.probe.node.create_client(Trigger, "/omx_driver/reset_statistics")
         assert client.wait_for_service(timeout_sec=10.0), "no ~/reset_statistics"
-        future = client.call_async(Trigger.Request())
-        assert self.probe.wait_until(future.done, 10.0) and future.result().success
+        assert call_service(client, Trigger.Request(), self.probe.wait_until).success
         self.diagnostics.clear()
 
     def bus_status(self):

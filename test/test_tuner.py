@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import yaml
 
+from helpers.service import call_service
 from omx_control import laws, metrics
 from omx_control.config import config_path
 from omx_control.model import load_robot
@@ -370,9 +371,7 @@ def _get_gains(probe, names=("kp", "kd", "control_law")):
     from rcl_interfaces.srv import GetParameters
     client = probe.node.create_client(GetParameters, "/pdgc_controller/get_parameters")
     assert client.wait_for_service(timeout_sec=60.0)
-    future = client.call_async(GetParameters.Request(names=list(names)))
-    assert probe.wait_until(future.done, 20.0)
-    values = future.result().values
+    values = call_service(client, GetParameters.Request(names=list(names)), probe.wait_until, timeout_s=4.0).values
     probe.node.destroy_client(client)
     return np.array(values[0].double_array_value), np.array(values[1].double_array_value), values[2].string_value
 
