@@ -54,7 +54,8 @@ def _compile_model() -> None:
 
 def _compile_tuner() -> None:
     """The GA tuner's rollout kernel (omx_control.tuner.rollout: both integrators, the early-abort path), the
-    controller's command-delay match, the JointState codec and state reader, omx_analyze's MCAP scanner."""
+    controller's command-delay match, the timing kernels (DelayHistogram's percentiles, the housekeeping's
+    ring_gaps and median_step), the JointState codec and state reader, omx_analyze's MCAP scanner."""
     from ..tuner.rollout import FastRollout, StepTask
     task = StepTask(duration_s=0.01)
     gains = np.full((2, 4), 10.0), np.full((2, 4), 0.5)
@@ -62,8 +63,14 @@ def _compile_tuner() -> None:
         rollout = FastRollout(task, integrator=integrator)
         rollout(*gains, record=True)
         rollout(*gains, abort_index="ISE", abort_above=np.zeros(2))
-    from ..timing import only_match
+    from ..timing import DelayHistogram, median_step, only_match, ring_gaps
     only_match(np.full((16, 4), np.inf), np.zeros(4), 1e-9)
+    histogram = DelayHistogram()                    # its percentile scan (and the nodes' housekeeping kernels)
+    histogram.add(1)
+    histogram.percentiles_s(50.0, 99.0)
+    stamps = np.arange(256, dtype=np.int64)
+    ring_gaps(stamps, 256, 1)
+    median_step(stamps, 256, 255, 200_000_000, 16)
     from ..ros.wire import JointStateWire
     wire = JointStateWire(["a", "b"])
     data = wire.encode(0, 0, np.zeros(2), np.zeros(2), np.zeros(2))
