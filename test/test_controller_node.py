@@ -851,8 +851,11 @@ def test_timer_work_runs_after_the_next_answer_while_states_come_and_at_once_whe
     from omx_control.ros.runtime import DEFER_MAX_S
     rclpy.init(args=["--ros-args", "--params-file", str(GAINS / "paper_ise.yaml"), "-p", "time_slice:=0.0",
                      "-p", "stale_timeout:=60.0"], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    node = None
     try:
         node = Controller()
+        now = [0]
+        node._now_ns = lambda: now[0]                            # each state 0.3 ms old when answered
         events = []
         for pub in (node.pub_current, node.pub_reference):
             pub.publisher.publish = lambda data, topic=pub.publisher.topic_name: events.append(topic)
@@ -861,9 +864,14 @@ def test_timer_work_runs_after_the_next_answer_while_states_come_and_at_once_whe
         assert events == ["work"]                                # nothing answered yet: at once
         base = time.time_ns()
         q, zero = np.array([0.0, -1.0, 0.3, 0.7]), np.zeros(4)
-        answer = lambda k: node.states._deliver(_state_bytes(q, zero, zero, base + k * 1_000_000))   # noqa: E731
+
+        def answer(k):
+            now[0] = base + k * 1_000_000 + 300_000
+            node.states._deliver(_state_bytes(q, zero, zero, base + k * 1_000_000))
+
         answer(0)
         events.clear()
+        node._last_arrival = time.monotonic()                    # (not a stall of the test process between)
         node.deferred.request(work)
         node.deferred.request(work)
         assert events == []                                      # waits for the next answer
@@ -887,6 +895,7 @@ def test_timer_work_runs_after_the_next_answer_while_states_come_and_at_once_whe
         for timer in node.timers:
             timer.callback()
         assert deferred == [node.housekeeping, node.publish_diagnostics]
-        node.destroy_node()
     finally:
+        if node is not None:     # also after a failure: a node left in the graph would answer no later test
+            node.destroy_node()
         rclpy.shutdown()

@@ -713,6 +713,7 @@ def test_realtime_diagnostics_wait_for_the_next_applied_command_while_commands_c
     from omx_sim_driver.node import DriverNode
     rclpy.init(args=["--ros-args", "-p", "mode:=realtime", "-p", "rate:=1000.0", "-p", "time_slice:=0.0"],
                signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    node = None
     try:
         node = DriverNode()
         events = []
@@ -731,6 +732,7 @@ def test_realtime_diagnostics_wait_for_the_next_applied_command_while_commands_c
 
         answer()
         events.clear()
+        node._applied_ns = time.monotonic_ns()                   # (not a stall of the test process between)
         node.deferred.request(node.publish_diagnostics)
         node.deferred.request(node.publish_diagnostics)
         assert events == []                              # a command answered just now: waits
@@ -741,6 +743,7 @@ def test_realtime_diagnostics_wait_for_the_next_applied_command_while_commands_c
         events.clear()
         node.deferred.request(node.publish_diagnostics)
         assert events == ["diagnostics"]                 # no command for 30 ms: at once
-        node.destroy_node()
     finally:
+        if node is not None:     # also after a failure: a node left in the graph would answer no later test
+            node.destroy_node()
         rclpy.shutdown()
