@@ -15,7 +15,8 @@ topic), each followed by a goal that must be reached within 1e-3 rad in 2 s. Pri
 worst case per column. Start-ups: `--startups` fresh loops per load: first answer latency (the driver's: from the
 first answered sample's time to its command's arrival; and the controller's split of it: how old that state was
 when the controller read it, and how long after reading it its command was sent), state age p99 over 2 s after
-"ready", error 2 s after a goal, and whether the controller warned about its rate. At normal scheduling each start-up
+"ready" (at the observer's DDS reader: reception − stamp, split into the driver's write and the transport; the
+observer's own Python lag after reception is printed, not counted), error 2 s after a goal, and whether the controller warned about its rate. At normal scheduling each start-up
 is followed by the same start-up with bench_controller's echo node in place of the controller (the baseline of the
 first answer: a node that computes nothing), whose first answer is printed beside the controller's.
 Targets (issue 11): >= 99 % answered, hold within 1e-3 rad, goals reached, state age <= 5 ms, first answer
@@ -125,7 +126,8 @@ def echo_first_answer(workdir, scheduling):
 
 def startups(load, count, workdir, scheduling):
     worst = {"first answer ms": 0.0, "controller's first answer ms": 0.0, "first state age ms": 0.0,
-             "state age p99 ms": 0.0, "goal error rad": 0.0}
+             "state age p99 ms": 0.0, "observer's read lag p99 ms (not counted)": 0.0,
+             "controller's own state age p99 ms": 0.0, "goal error rad": 0.0}
     warned = 0
     firsts, echoes = [], []
     failed = {"first answer > 1 ms": 0, "first answer > 5 ms": 0, "controller's first answer > 1 ms": 0,
@@ -137,9 +139,15 @@ def startups(load, count, workdir, scheduling):
             t_ready = loop.now_ns()
             loop.probe.wait_until(lambda: loop.states and loop.states[-1][1] > t_ready + 2_000_000_000, 20.0)
             ages = loop.state_ages_ms(t_ready, t_ready + 2_000_000_000)
+            split = loop.state_age_split_ms(t_ready, t_ready + 2_000_000_000)
             first = 1e3 * float(loop.bus()["first_answer_latency_s"])
             status = loop.loop_status()
             own, first_age = float(status["first_answer_ms"]), float(status["first_answer_state_age_ms"])
+            # the controller's own view (its 1 s diagnostics windows ending in the 2 s): the age of the states it read
+            own_ages = [float(v["state_age_p99_ms"]) for v in loop.loop_statuses(t_ready + 900_000_000,
+                                                                                 t_ready + 2_100_000_000)
+                        if v.get("state_age_p99_ms", "nan") != "nan"]
+            own_age = max(own_ages) if own_ages else float("nan")
             t_goal = loop.goal(HOLD)
             loop.probe.wait_until(lambda: loop.states[-1][1] > t_goal + 2_300_000_000, 20.0)
             error = loop.error_after(HOLD, t_goal, 2.0)
@@ -155,11 +163,17 @@ def startups(load, count, workdir, scheduling):
                      "controller's first answer ms": max(worst["controller's first answer ms"], own),
                      "first state age ms": max(worst["first state age ms"], first_age),
                      "state age p99 ms": max(worst["state age p99 ms"], float(np.percentile(ages, 99))),
+                     "observer's read lag p99 ms (not counted)": max(
+                         worst["observer's read lag p99 ms (not counted)"], split["read"]),
+                     "controller's own state age p99 ms": max(worst["controller's own state age p99 ms"], own_age),
                      "goal error rad": max(worst["goal error rad"], error)}
             firsts.append(first)
             print(f"  {load:4s} start-up {k:2d}: first answer {first:.3f} ms (its state {first_age:.3f} ms old "
                   f"when read, its command sent {own:.3f} ms later), state age p99 "
-                  f"{np.percentile(ages, 99):.2f} ms, goal error after 2 s {error:.1e} rad"
+                  f"{np.percentile(ages, 99):.2f} ms (p99 of the driver's write {split['write']:.2f}, transport "
+                  f"{split['transport']:.2f}; this observer's Python read lag {split['read']:.2f}, not counted; the controller's own "
+                  f"p99 {own_age:.2f}), "
+                  f"goal error after 2 s {error:.1e} rad"
                   + (", WARNED" if bad else ""), flush=True)
         finally:
             loop.stop()

@@ -189,11 +189,17 @@ def test_startup_driver_first_controller_half_a_second_later(tmp_path, load, sta
         loop.reset_statistics()
         assert loop.probe.wait_until(lambda: loop.states and loop.states[-1][1] > t_ready + 2_000_000_000, 20.0)
         ages = loop.state_ages_ms(t_ready, t_ready + 2_000_000_000)
+        # the age is taken at this process's DDS reader (rmw's received_timestamp), not when its Python got to the
+        # state; the driver's write time (source_timestamp) splits it into the driver's part and the transport's
+        stamp, source, arrival, read = loop.states.timing(t_ready, t_ready + 2_000_000_000)
+        assert (source >= stamp).all() and (arrival >= source).all() and (read >= arrival).all()
+        split = loop.state_age_split_ms(t_ready, t_ready + 2_000_000_000, percentile=50.0)
         bus = loop.fresh_bus(loop.now_ns())
         first, steady_p99 = float(bus["first_answer_latency_s"]), float(bus["answer_latency_p99_s"])
         print(f"{load} start-up {startup}: first answer {1e3 * first:.3f} ms after its state (steady p99 "
               f"{1e3 * steady_p99:.3f} ms); state age p50 {np.median(ages):.3f} ms, p99 {np.percentile(ages, 99):.3f} "
-              f"ms, max {ages.max():.2f} ms")
+              f"ms, max {ages.max():.2f} ms; medians: the driver's write {split['write']:.3f} ms after the stamp, "
+              f"transport {split['transport']:.3f} ms, this observer's read {split['read']:.3f} ms after reception")
         # the defect: first answers to states 50-90 ms old, replayed by a reliable writer to the new reader. The fix
         # is structural (the controller reads joint_states best effort, volatile: nothing is replayed), checked
         # here on the graph; the latency itself only has a loose bound: beside other sessions' loads one start-up in
@@ -215,6 +221,7 @@ def test_startup_driver_first_controller_half_a_second_later(tmp_path, load, sta
             late = loop.state_ages_ms(t_ready + 3_000_000_000, t_ready + 3_500_000_000)
             print(f"{load} start-up {startup}: median age 1 s later {np.median(late):.3f} ms")
         assert ages.size > 1000 and np.median(ages) <= 5.0 and late.size > 200 and np.median(late) <= 5.0
+        assert split["write"] <= 5.0           # the sample clock itself: states go out when they are sampled
         startup_log = loop.controller.stderr             # the first ~2.5 s after "ready"
         # the defect: a stale stop that never ended. A transient gap in the state stream (230-260 ms, once in both
         # start-ups of one full run of eight, host-wide) makes a stale stop that must end as fresh states return, and

@@ -12,8 +12,12 @@
             codes = loop.stop()                       # SIGINT both: [controller, driver] exit codes
 
 Processes are conftest `Proc`s (own process group, killed at teardown); the probe is a conftest `Probe` on an
-EventsExecutor that reads joint_states as bytes (the flood puts garbage on that topic too) and keeps the
-driver's states: (arrival ns wall clock, stamp ns, q, effort). Everything runs on this process's ROS domain.
+EventsExecutor (diagnostics, goals, services). The driver's states are read by a thread of their own, as bytes
+(the flood puts garbage on that topic too), with their message info: a state's arrival is the time this
+process's DDS reader received it (rmw's received_timestamp, wall clock), not the time Python got to it, so a
+pause of this process's Python (a garbage collection, the test's own work) is not counted as the loop's lateness.
+Kept per state: (arrival ns, stamp ns, q, effort), and the driver's write time (source_timestamp) and the time
+Python read it. Everything runs on this process's ROS domain.
 """
 from __future__ import annotations
 
@@ -44,25 +48,31 @@ CONTROLLER_YAML = REPO / "config" / "controller.yaml"
 ECHO = REPO / "bench" / "bench_controller.py"   # its --echo node: answers each state with zero current, nothing else
 FLOOD = REPO / "test" / "helpers" / "flood.py"
 KT = 1.78
+STATE_POLL_S = 0.002        # observe="every": the state reader's wait when its reader is empty (s)
+SAMPLED_POLL_S = 0.01       # observe="sampled" (keep-last 1): the newest state every 10 ms
 
 
 class StateLog:
     """The observed states in preallocated numpy columns: appending makes no Python objects, so the observer's
     process has nothing for its garbage collector to walk (a list of ~10^5 tuples of arrays gave it pauses of
-    ~0.3 s, which showed up as states arriving 300 ms late). `[-1]` -> (arrival ns, stamp ns) of the newest."""
+    ~0.3 s, which showed up as states arriving 300 ms late). Columns of `times` (ns, wall clock): arrival (the DDS
+    reader's reception), stamp, the driver's write (source_timestamp), Python's read. `[-1]` -> (arrival ns,
+    stamp ns) of the newest."""
+
+    ARRIVAL, STAMP, SOURCE, READ = range(4)
 
     def __init__(self, capacity=1 << 18):
-        self.times = np.zeros((capacity, 2), dtype=np.int64)
+        self.times = np.zeros((capacity, 4), dtype=np.int64)
         self.values = np.zeros((capacity, 8))
         self.count = 0
 
-    def append(self, arrival_ns, stamp_ns, q, effort):
+    def append(self, arrival_ns, stamp_ns, q, effort, source_ns=0, read_ns=0):
         k = self.count
         if k == len(self.times):             # keep the newer half (hours of a 1 kHz loop)
             half = k // 2
             self.times[:half], self.values[:half] = self.times[half:], self.values[half:]
             k = self.count = half
-        self.times[k] = arrival_ns, stamp_ns
+        self.times[k] = arrival_ns, stamp_ns, source_ns, read_ns
         self.values[k, :4], self.values[k, 4:] = q, effort
         self.count = k + 1
 
@@ -75,7 +85,7 @@ class StateLog:
     def __getitem__(self, index):
         if index != -1 or not self.count:
             raise IndexError("StateLog supports [-1] (the newest state) only")
-        return tuple(int(v) for v in self.times[self.count - 1])
+        return tuple(int(v) for v in self.times[self.count - 1, :2])
 
     def window(self, t_from_ns, t_to_ns=None):
         n = self.count
@@ -84,6 +94,53 @@ class StateLog:
         if t_to_ns is not None:
             keep &= times[:, 1] <= t_to_ns
         return times[keep, 0].copy(), times[keep, 1].copy(), values[keep, :4].copy(), values[keep, 4:].copy()
+
+    def timing(self, t_from_ns, t_to_ns=None):
+        """(stamp, source, arrival, read) ns of the states stamped in [t_from, t_to]."""
+        n = self.count
+        times = self.times[:n]
+        keep = times[:, 1] >= t_from_ns
+        if t_to_ns is not None:
+            keep &= times[:, 1] <= t_to_ns
+        t = times[keep]
+        return t[:, 1].copy(), t[:, 2].copy(), t[:, 0].copy(), t[:, 3].copy()
+
+
+class StateReader:
+    """joint_states read as bytes with their message info by a thread of its own: every `poll_s` it takes what
+    its reader holds (rclpy's EventsExecutor cannot hand a callback the message info; the received_timestamp is
+    set on reception, so polling delays only Python's read, not the arrival time measured)."""
+
+    def __init__(self, context, qos, callback, poll_s):
+        import rclpy
+        from sensor_msgs.msg import JointState
+
+        self.node = rclpy.create_node(f"loop_states_{os.getpid()}_{id(self) % 100000}", context=context)
+        self.sub = self.node.create_subscription(JointState, "joint_states", lambda _msg: None, qos, raw=True)
+        self.callback, self.poll_s = callback, poll_s
+        self.context = context
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="loop-states", daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        from rclpy.exceptions import InvalidHandle
+        handle, msg_type = self.sub.handle, self.sub.msg_type
+        while not self._stop.is_set() and self.context.ok():
+            try:
+                with handle:
+                    taken = handle.take_message(msg_type, True)
+            except InvalidHandle:
+                return
+            if taken is None:
+                self._stop.wait(self.poll_s)
+            else:
+                self.callback(*taken)
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.node.destroy_node()
 
 
 class RealtimeLoop:
@@ -97,7 +154,7 @@ class RealtimeLoop:
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.procs: list[Proc] = []
-        self.driver = self.controller = None
+        self.driver = self.controller = self._state_reader = None
         if observe not in ("every", "sampled"):
             raise ValueError(f"observe {observe!r}: expected 'every' or 'sampled'")
         self.observe = observe
@@ -124,8 +181,8 @@ class RealtimeLoop:
         self.bad_on_joint_states = 0
         wire = JointStateWire(NAMES)
 
-        def on_state(data):
-            arrival = time.time_ns()
+        def on_state(data, info):
+            read = time.time_ns()
             try:
                 s = wire.decode(data)
             except ValueError:
@@ -135,13 +192,16 @@ class RealtimeLoop:
                     or s.effort.size != 4:
                 self.bad_on_joint_states += 1   # the flood's, not the driver's
                 return
-            self.states.append(arrival, s.stamp_ns, s.position, s.effort)
+            arrival = int(info.get("received_timestamp") or 0) or read
+            self.states.append(arrival, s.stamp_ns, s.position, s.effort,
+                               int(info.get("source_timestamp") or 0), read)
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         # best effort, as a realtime observer should be: a reliable reader delivers in order, and one sample
         # lost under load held every later one back by ~300 ms (measured), which is the observer's artefact
         state_qos = QoSProfile(depth=1000 if self.observe == "every" else 1,
                                reliability=ReliabilityPolicy.BEST_EFFORT)
-        self._state_sub = node.create_subscription(JointState, "joint_states", on_state, state_qos, raw=True)
+        self._state_reader = StateReader(self.probe.context, state_qos, on_state,
+                                         STATE_POLL_S if self.observe == "every" else SAMPLED_POLL_S)
         self.diagnostics = self.probe.collect("diagnostics", DiagnosticArray, 1000)
         self.goal_pub = node.create_publisher(JointState, "goal", qos)
 
@@ -199,6 +259,16 @@ class RealtimeLoop:
         """The controller's latest status "pdgc_controller: loop"."""
         return self._status(": loop")
 
+    def loop_statuses(self, t_from_ns, t_to_ns):
+        """The controller's loop statuses {key: str} published (header stamp) in [t_from, t_to], oldest first."""
+        found = []
+        for array in list(self.diagnostics):
+            stamp = array.header.stamp.sec * 1_000_000_000 + array.header.stamp.nanosec
+            if t_from_ns <= stamp <= t_to_ns:
+                found += [{kv.key: kv.value for kv in status.values} for status in array.status
+                          if status.name.endswith(": loop")]
+        return found
+
     def fresh_bus(self, after_ns, timeout=5.0):
         """The first bus status published after wall time `after_ns` (diagnostics at 2 Hz)."""
         def find():
@@ -223,9 +293,21 @@ class RealtimeLoop:
         return float(np.abs(q - q_hold).max())
 
     def state_ages_ms(self, t_from_ns, t_to_ns=None):
-        """Age of each driver state at this subscriber: arrival − stamp (ms)."""
+        """Age of each driver state at this subscriber: arrival (its DDS reader's reception) − stamp (ms)."""
         arrival, stamp, _, _ = self.window(t_from_ns, t_to_ns)
         return (arrival - stamp) * 1e-6
+
+    def state_age_split_ms(self, t_from_ns, t_to_ns=None, percentile=99.0):
+        """Where the states' age comes from, as `percentile`s (ms) of the states stamped in [t_from, t_to]:
+        "write": the driver's write after the stamp (source_timestamp − stamp: a late or stalled driver),
+        "transport": reception after the write (arrival − source), "age": the two together (arrival − stamp), and
+        "read": this process's Python after the reception (not part of the age: the observer's own lag)."""
+        stamp, source, arrival, read = self.states.timing(t_from_ns, t_to_ns)
+        if not len(stamp):
+            return {}
+        pct = lambda x: float(np.percentile(x * 1e-6, percentile))   # noqa: E731
+        return {"age": pct(arrival - stamp), "write": pct(source - stamp), "transport": pct(arrival - source),
+                "read": pct(read - arrival)}
 
     # ------------------------------------------------------------------ acting
     def goal(self, q):
@@ -329,6 +411,8 @@ class RealtimeLoop:
         codes = {}
         for proc in reversed(self.procs):
             codes[id(proc)] = proc.stop(timeout=10)
+        if getattr(self, "_state_reader", None) is not None:
+            self._state_reader.close()
         self.probe.close()
         return [codes.get(id(p)) for p in (self.controller, self.driver)]
 
