@@ -838,6 +838,64 @@ def test_fast_path_answers_byte_for_byte_as_the_general_path_and_leaves_other_st
         rclpy.shutdown()
 
 
+@pytest.mark.parametrize("interface", ["current", "effort"])
+def test_start_up_rehearsal_publishes_nothing_and_changes_no_answer(interface):
+    """Issue 11 (the first command within one period): a state passed over at start-up (more than START_MAX_AGE_NS
+    = 0.5 ms old) gets the first answer's work done on it — law, saturation, the command's bytes — and nothing
+    published (`Controller._rehearse`). Two controllers in this process: one gets 5 states 2 ms old, then a fresh
+    one, the other the fresh one only. The first publishes nothing for the old ones (its command's bytes built once
+    per old state: the rehearsal ran), starts on the fresh one, and its goal_current / goal_effort and reference
+    bytes are those of the second, byte for byte (the hold at the fresh state's q, kp (q − q) + g(q))."""
+    import time
+
+    import rclpy
+    from rclpy.serialization import deserialize_message
+
+    from omx_control.nodes.controller import Controller
+    rclpy.init(args=["--ros-args", "--params-file", str(GAINS / "paper_ise.yaml"), "-p", "time_slice:=0.0",
+                     "-p", "fallback_gains:=false", "-p", f"command_interface:={interface}"],
+               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    nodes = []
+    try:
+        rehearsed, plain = Controller(), Controller()
+        nodes = [rehearsed, plain]
+        sent, built = {}, {}
+        for node in nodes:
+            sent[node], built[node] = out, count = [], [0]
+            command = node.pub_current if interface == "current" else node.pub_effort
+            for pub in (command, node.pub_reference):
+                pub.publisher.publish = lambda data, out=out, topic=pub.publisher.topic_name: out.append((topic, data))
+            serialize = command.serialize
+
+            def counting(*args, serialize=serialize, count=count):
+                count[0] += 1
+                return serialize(*args)
+            command.serialize = counting
+        base, now = time.time_ns(), [0]
+        for node in nodes:
+            node._now_ns = lambda: now[0]
+        rng = np.random.default_rng(5)
+        for k in range(5):                                  # 2 ms old when read: passed over
+            stamp = base + k * 1_000_000
+            now[0] = stamp + 2_000_000
+            rehearsed.states._deliver(_state_bytes(rng.uniform(-1, 1, 4), rng.uniform(-1, 1, 4), np.zeros(4), stamp))
+        assert sent[rehearsed] == [] and rehearsed.startup_skipped == 5 and rehearsed._epoch_ns is None
+        assert built[rehearsed][0] == 5                     # the rehearsal built a command for each
+        q = np.array([0.3, -0.4, 0.5, -0.2])
+        stamp = base + 5 * 1_000_000
+        now[0] = stamp + 300_000
+        for node in nodes:
+            node.states._deliver(_state_bytes(q, np.zeros(4), np.zeros(4), stamp))
+        assert len(sent[rehearsed]) == 2 and sent[rehearsed] == sent[plain]
+        command = deserialize_message(sent[rehearsed][0][1], JointState)
+        expected = ROBOT.gravity(q) / (KT if interface == "current" else 1.0)
+        assert np.array(command.effort) == pytest.approx(expected, abs=1e-9)
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.shutdown()
+
+
 def test_timer_work_runs_after_the_next_answer_while_states_come_and_at_once_when_they_stop():
     """Issue 11, the tick's thread: the housekeeping (10 Hz) and diagnostics (1 Hz) timers share it, so their work
     (`runtime.DeferredWork`) waits for the next answer while valid states keep coming (one within DEFER_MAX_S =
