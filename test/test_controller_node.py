@@ -761,6 +761,15 @@ def _state_bytes(position, velocity, effort, stamp_ns, names=NAMES, frame_id="")
     return serialize_message(msg)
 
 
+def _capture(publishers):
+    """Replace the rclpy publish of each of `publishers` (runtime.JointStatePublisher) by an append to the list
+    returned: (topic, what it would publish), in order."""
+    out = []
+    for pub in publishers:
+        pub.publisher.publish = lambda data, topic=pub.publisher.topic_name: out.append((topic, data))
+    return out
+
+
 def test_fast_path_answers_byte_for_byte_as_the_general_path_and_leaves_other_states_to_it():
     """Issue 11, the tick's cost: `Controller.on_state_bytes` reads a state in the driver's layout in one compiled
     call (wire.JointStateWire.read_into). Two controllers in this process get the same 400 states (random positions
@@ -783,11 +792,7 @@ def test_fast_path_answers_byte_for_byte_as_the_general_path_and_leaves_other_st
     try:
         fast, general = Controller(), Controller()
         general.states.fast = None
-        sent = {}
-        for node in (fast, general):
-            sent[node] = out = []
-            for pub in (node.pub_current, node.pub_reference):
-                pub.publisher.publish = lambda data, out=out, topic=pub.publisher.topic_name: out.append((topic, data))
+        sent = {node: _capture((node.pub_current, node.pub_reference)) for node in (fast, general)}
         base, now = time.time_ns(), [0]
         for node in (fast, general):
             node._now_ns = lambda: now[0]
@@ -861,10 +866,9 @@ def test_start_up_rehearsal_publishes_nothing_and_changes_no_answer(interface):
         nodes = [rehearsed, plain]
         sent, built = {}, {}
         for node in nodes:
-            sent[node], built[node] = out, count = [], [0]
             command = node.pub_current if interface == "current" else node.pub_effort
-            for pub in (command, node.pub_reference):
-                pub.publisher.publish = lambda data, out=out, topic=pub.publisher.topic_name: out.append((topic, data))
+            sent[node] = _capture((command, node.pub_reference))
+            built[node] = count = [0]
             serialize = command.serialize
 
             def counting(*args, serialize=serialize, count=count):

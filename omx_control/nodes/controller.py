@@ -393,16 +393,9 @@ class Controller(Node):
             self._match_effort(effort, stamp_ns)
         t = (stamp_ns - self._epoch_ns) * 1e-9
         qd, dqd, ddqd = self.schedule.sample(t)
-        if self.set_point_law is not None and self.set_point_law.handles(dqd):
-            u = self.set_point_law(q, dq, qd, self.kp, self.kd)     # the tuner's compiled law (laws.SetPointLaw)
-        else:
-            u = laws.saturate(self.law(self.robot, q, dq, qd, dqd, ddqd, self.kp, self.kd), self.torque_limit)
-        if self.interface == "current":
-            self.pub_current.publish(sec, nanosec, u / self.torque_constant)
-        elif self.interface == "effort":
-            self.pub_effort.publish(sec, nanosec, u)
-        else:
-            self.pub_forward.publish(u)
+        u = self._torque(q, dq, qd, dqd, ddqd)
+        publisher, data = self._command(sec, nanosec, u)
+        publisher.publish(data)
         self.pub_reference.publish(sec, nanosec, qd, dqd, u)
         self._t_last, self._q_last = t, q
         self._record(stamp_ns, age_ns, u)
@@ -489,14 +482,23 @@ class Controller(Node):
         first_answer_latency): first command within one period in 14 of 16 with it against 8 of 16 without, and
         14 / 9 in a second run; beside a CPU-bound process 11 / 9 of 16."""
         zero = np.zeros_like(q)
-        if self.set_point_law is not None:
-            u = self.set_point_law(q, zero, q, self.kp, self.kd)
-        else:
-            u = laws.saturate(self.law(self.robot, q, zero, q, zero, zero, self.kp, self.kd), self.torque_limit)
-        if self.interface == "forward_effort":
-            self.pub_forward.serialize(u)
-        else:
-            (self.pub_current if self.interface == "current" else self.pub_effort).serialize(0, 0, u)
+        self._command(0, 0, self._torque(q, zero, q, zero, zero))
+
+    def _torque(self, q, dq, qd, dqd, ddqd):
+        """The active law's torque (N·m, (n,)), saturated at torque_limit: the compiled set-point law when it handles
+        the reference (laws.SetPointLaw, the tuner's), else the numpy law."""
+        if self.set_point_law is not None and self.set_point_law.handles(dqd):
+            return self.set_point_law(q, dq, qd, self.kp, self.kd)
+        return laws.saturate(self.law(self.robot, q, dq, qd, dqd, ddqd, self.kp, self.kd), self.torque_limit)
+
+    def _command(self, sec, nanosec, u):
+        """The command for torque u (N·m) under command_interface, stamped (sec, nanosec): (rclpy publisher, what it
+        publishes) — goal_current in A (u / torque_constant), goal_effort in N·m, or the forward_effort array."""
+        if self.interface == "current":
+            return self.pub_current.publisher, self.pub_current.serialize(sec, nanosec, u / self.torque_constant)
+        if self.interface == "effort":
+            return self.pub_effort.publisher, self.pub_effort.serialize(sec, nanosec, u)
+        return self.pub_forward.publisher, self.pub_forward.serialize(u)
 
     def _fresh(self, q, stamp_ns, age_ns):
         """Bookkeeping of one valid sample: False if it is stale (not to be answered). The first
