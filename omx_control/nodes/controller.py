@@ -478,9 +478,9 @@ class Controller(Node):
         """A state passed over at start-up (`_obsolete_at_start`): the first answer's work on it — the law holding q,
         the saturation, the command's bytes — with nothing published and nothing kept, so that the answer a period
         or two later finds that code and data in the CPU caches again (`_warm_up` ran them, but the wait for the
-        driver since evicted them). Measured (2026-12-25, 16 + 16 idle start-ups, alternating, the driver's
-        first_answer_latency): first command within one period in 14 of 16 with it against 8 of 16 without, and
-        14 / 9 in a second run; beside a CPU-bound process 11 / 9 of 16."""
+        driver since evicted them). Measured (2026-12-25, 16 + 16 start-ups a run, alternating, the driver's
+        first_answer_latency), first command within one period with / without it: idle 9 / 9 and 11 / 6 of 16;
+        beside one CPU-bound process 14 / 8 and 14 / 9; beside two 11 / 9."""
         zero = np.zeros_like(q)
         self._command(0, 0, self._torque(q, zero, q, zero, zero))
 
