@@ -373,6 +373,7 @@ class DriverNode(Node):
         servos, info = self.core.servo_status(), self.core.driver_status()
         info["interface"] = self.interface
         info["dds_transport"] = runtime.DDS_TRANSPORT
+        info["allocator"] = runtime.allocator_status()
         info["command_topics"] = (self.command_sub.topic_name if self.ros2_control else
                                   "goal_current, goal_effort")
         if self.scheduler is not None:

@@ -443,9 +443,12 @@ def test_realtime_priority_is_applied_to_every_thread_once_ready_and_0_is_normal
 def test_diagnostics_report_the_scheduling_in_force(probe, controller):
     """The loop status names the scheduling outcome (runtime.set_scheduling's status): the module's controller runs
     config/controller.yaml's realtime_priority 0, so normal scheduling with the default time_slice 0.5 ms, which
-    every thread has (read from the kernel) where the kernel honours it (Linux >= 6.12)."""
+    every thread has (read from the kernel) where the kernel honours it (Linux >= 6.12); and large allocations are
+    kept on the heap (scheduling.keep_large_allocations, through run_node)."""
     from conftest import custom_slices_supported, thread_slices
-    status = loop_values(probe, lambda v: "realtime_priority" in v)["realtime_priority"]
+    values = loop_values(probe, lambda v: "realtime_priority" in v)
+    status = values["realtime_priority"]
+    assert values["allocator"] == "heap up to 32 MiB"
     if custom_slices_supported():
         assert status == "0 (normal scheduling); slice 0.5 ms"
         assert thread_slices(controller.pid) == {500_000}

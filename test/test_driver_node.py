@@ -561,9 +561,12 @@ def test_realtime_priority_is_applied_where_the_machine_allows_it_and_reported_r
 def test_realtime_at_normal_scheduling_runs_every_thread_with_the_time_slice(driver):
     """realtime_priority 0 (config/driver.yaml): normal scheduling with the default time_slice 0.5 ms
     (runtime.set_scheduling, issue 11) on every thread of the driver, read from the kernel where it honours it
-    (Linux >= 6.12), and the diagnostics say so; the policy stays SCHED_OTHER."""
+    (Linux >= 6.12), and the diagnostics say so; the policy stays SCHED_OTHER; large allocations are kept on the
+    heap (scheduling.keep_large_allocations, through run_node)."""
     proc, bus = driver(None, mode="realtime", rate=500.0, diagnostics_rate=10.0)
-    status = bus.diag(lambda d: "realtime_priority" in d["omx_driver: bus"])["omx_driver: bus"]["realtime_priority"]
+    info = bus.diag(lambda d: "realtime_priority" in d["omx_driver: bus"])["omx_driver: bus"]
+    status = info["realtime_priority"]
+    assert info["allocator"] == "heap up to 32 MiB"
     from conftest import custom_slices_supported, thread_policies, thread_slices
     assert thread_policies(proc.pid) == {(os.SCHED_OTHER, 0)}
     if custom_slices_supported():

@@ -669,6 +669,42 @@ print(json.dumps(dict(before=before, unchanged=unchanged, after_default=after_de
 """
 
 
+_ALLOCATION_CHILD = """
+import json, os, resource, sys
+from omx_control.ros.scheduling import keep_large_allocations
+message = os.urandom(720_076)               # the flood's 10000-point JointTrajectory: 0.72 MB
+def faults_per_round(rounds=30):
+    # what a raw take of one such message allocates and fills: the DDS sample, the serialized message, the bytes
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(rounds):
+        sample = bytearray(message); serialized = bytearray(sample); taken = bytes(serialized)
+        del sample, serialized, taken
+    return (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / rounds
+faults_per_round(3)
+default = faults_per_round()
+status = keep_large_allocations()
+faults_per_round(3)
+print(json.dumps(dict(default=default, status=status, kept=faults_per_round())))
+"""
+
+
+def test_large_allocations_stay_on_the_heap_without_page_faults():
+    """scheduling.keep_large_allocations (run_node calls it first, issue 11): three 0.72 MB blocks allocated, filled
+    and freed per round — a raw take of the flood's largest trajectory — cost a page fault for every 4 KiB page
+    (3 × 176) each round with glibc's defaults (each block mapped fresh and unmapped on free, or the heap's top
+    trimmed), none once the blocks stay on the heap (M_MMAP_THRESHOLD 32 MiB, M_TRIM_THRESHOLD 64 MiB). Measured
+    here: 517 and 0 faults a round; a take of such a message held the GIL 1.3 ms against 0.17 ms. Child process:
+    the setting is process-wide."""
+    import json
+    out = subprocess.run([sys.executable, "-c", _ALLOCATION_CHILD], capture_output=True, text=True, timeout=60,
+                         cwd=str(REPO))
+    assert out.returncode == 0, out.stderr
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r["status"] == "heap up to 32 MiB"
+    assert r["default"] >= 0.5 * 3 * 176, r   # the measurement sees the faults (half the pages at least)
+    assert r["kept"] <= 5, r
+
+
 @pytest.mark.parametrize("slice_s, expected_ns", [(5e-4, 500_000), (1e-5, 100_000)], ids=["0.5ms", "clamped"])
 def test_time_slice_is_set_on_every_thread_at_normal_scheduling_with_1us_timer_slack(slice_s, expected_ns):
     """runtime.set_scheduling(0, slice) (the nodes' `time_slice`, omx_control.ros.scheduling): at normal scheduling

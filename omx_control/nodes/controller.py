@@ -837,7 +837,7 @@ class Controller(Node):
             self.fallback_switches, "kp": np.round(self.kp, 6).tolist(), "kd": np.round(self.kd, 6).tolist(),
             "control_law": self.law_name, "command_interface": self.interface,
             "command_topic": self.output_topic(), "realtime_priority": self.priority_status,
-            "dds_transport": runtime.DDS_TRANSPORT,
+            "dds_transport": runtime.DDS_TRANSPORT, "allocator": runtime.allocator_status(),
         }
         values.update(sorted(self.warnings.totals.items()))      # refusals and bad input, by reason
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]

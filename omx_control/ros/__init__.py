@@ -39,6 +39,7 @@ class _RunState:
         self.exit_code = 0
         self.signal_name = None  # str once a signal arrived
         self.signals = 0         # signals received while spinning / stopping
+        self.allocator = "not set (not run by run_node)"   # scheduling.keep_large_allocations' status
 
 
 _state = _RunState()

@@ -77,7 +77,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from omx_control.ros.log import DIRECT as _DIRECT_LOG, NodeLog  # noqa: E402,F401  (NodeLog re-exported)
 from omx_control.ros.scheduling import (  # noqa: E402,F401  (the nodes' scheduling, re-exported)
-    TIME_SLICE_DOC, TIME_SLICE_S, request_time_slice, set_realtime_priority, set_scheduling)
+    TIME_SLICE_DOC, TIME_SLICE_S, keep_large_allocations, request_time_slice, set_realtime_priority, set_scheduling)
 from omx_control.ros.wire import (  # noqa: E402
     FIELDS, MAX_JOINTS, MAX_MESSAGE_BYTES, Float64ArrayWire, JointStateWire, OtherRepresentation, Sample, WireError,
     check_limits, header_sequence_count, known_representation)
@@ -95,7 +95,7 @@ __all__ = [
     "NodeLog", "ThrottledWarnings", "subscribe_bounded", "subscribe_joint_states",
     "declare", "install_startup_handlers", "joint_state", "message_type", "ns_to_stamp", "request_exit",
     "TIME_SLICE_DOC", "TIME_SLICE_S", "request_time_slice", "run_node", "sample_qos", "set_realtime_priority",
-    "set_scheduling", "stamp_to_ns", "stop_requested",
+    "set_scheduling", "stamp_to_ns", "stop_requested", "allocator_status", "keep_large_allocations",
 ]
 
 # --------------------------------------------------------------------------- QoS
@@ -160,6 +160,11 @@ def request_exit(code: int = 0) -> None:
     """
     _state.exit_code = int(code)
     _state.stop_requested = True
+
+
+def allocator_status() -> str:
+    """What `run_node` did to this process's allocator (`keep_large_allocations`' status), for diagnostics."""
+    return _state.allocator
 
 
 def stop_requested() -> bool:
@@ -254,6 +259,7 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
     program = _program_name(factory, name)
     _state.phase, _state.stop_requested, _state.exit_code, _state.signals = _STARTING, False, 0, 0
     install_startup_handlers()
+    _state.allocator = keep_large_allocations()   # before DDS and the node allocate: large messages on the heap
     node: Optional[Node] = None
     exe = None
     initialised = False
