@@ -141,8 +141,10 @@ def startups(load, count, workdir, scheduling):
             ages = loop.state_ages_ms(t_ready, t_ready + 2_000_000_000)
             split = loop.state_age_split_ms(t_ready, t_ready + 2_000_000_000)
             first = 1e3 * float(loop.bus()["first_answer_latency_s"])
+            # (once, 2026-12-25, the observer had no loop status of the controller 2 s after "ready": printed as nan)
+            loop.probe.wait_until(lambda: "first_answer_ms" in loop.loop_status(), 5.0)
             status = loop.loop_status()
-            own, first_age = float(status["first_answer_ms"]), float(status["first_answer_state_age_ms"])
+            own, first_age = (float(status.get(key, "nan")) for key in ("first_answer_ms", "first_answer_state_age_ms"))
             # the controller's own view (its 1 s diagnostics windows ending in the 2 s): the age of the states it read
             own_ages = [float(v["state_age_p99_ms"]) for v in loop.loop_statuses(t_ready + 900_000_000,
                                                                                  t_ready + 2_100_000_000)

@@ -4,8 +4,8 @@ Thin: parameters -> DriverConfig, messages <-> arrays, everything else in omx_si
 Topics: subscribes `goal_current` (A) and `goal_effort` (N·m), publishes `joint_states` (rad, rad/s,
 effort N·m = k_t × present current, stamp = sample time), `diagnostics` and, in lockstep, `clock`.
 Realtime: one thread does everything. The executor waits for commands until just before the next sample time
-(run_node asks `spin_timeout_s`), the node busy-waits the last `spin_wait` and publishes the sample at its time
-(`on_spin` -> `on_tick`); a command answering the newest sample (its stamp) gets the next period integrated at
+(run_node asks `spin_timeout_s`), the node busy-waits the last `spin_wait`, taking any command that arrives meanwhile
+(so it still answers its sample), and publishes the sample at its time (`on_spin` -> `on_tick`); a command answering the newest sample (its stamp) gets the next period integrated at
 once in the command callback (DriverCore.integrate_ahead), so the tick only publishes. (A separate period thread
 was measured here to cost the loop 7-13 % of its samples unanswered, against 1-3 %: the two threads fought for
 the GIL at 1 kHz.) Diagnostics report how long after its sample time each state was answered
@@ -88,8 +88,9 @@ class DriverNode(Node):
             self.command_sub = self.create_subscription(Float64MultiArray, self.command_topic, self.on_forward,
                                                         command_qos, raw=True)
         else:
-            subscribe_joint_states(self, "goal_current", self.on_goal_current, command_qos, self.names, ("effort",))
-            subscribe_joint_states(self, "goal_effort", self.on_goal_effort, command_qos, self.names, ("effort",))
+            self._command_subs = (
+                subscribe_joint_states(self, "goal_current", self.on_goal_current, command_qos, self.names, ("effort",)),
+                subscribe_joint_states(self, "goal_effort", self.on_goal_effort, command_qos, self.names, ("effort",)))
         self.create_service(Trigger, "~/reboot", self.on_reboot)
         self.create_service(SetBool, "~/torque_enable", self.on_torque_enable)
         self.create_service(Trigger, "~/reset_statistics", self.on_reset_statistics)
@@ -100,6 +101,10 @@ class DriverNode(Node):
         self.create_timer(1.0 / self.diagnostics_rate, lambda: self.deferred.request(self.publish_diagnostics),
                           clock=steady)
         self.scheduler = None
+        # realtime dynamixel: the command subscriptions polled during the busy-wait (ros2_control writes its newest
+        # command at the tick anyway); True while polling: the deferred work waits for a command outside it
+        self._polled = () if self.ros2_control or self.core.lockstep else self._command_subs
+        self._spin_waiting = False
         self._catch_up_ns = int(CATCH_UP_BUDGET_S * 1e9)
         self._spin_ns = int(min(self.spin_wait, 0.5 / self.core.config.rate_hz) * 1e9)
         self.priority_status = "0 (normal scheduling)"
@@ -121,8 +126,14 @@ class DriverNode(Node):
             deadline = self.scheduler.next_deadline_ns
             clock = time.monotonic_ns
             if clock() >= deadline - self._spin_ns:
+                # busy-wait the last spin_wait (a sleep or a wait wakes ~0.1-0.2 ms late here), taking the commands
+                # that arrive meanwhile: one that comes 0.8-1 ms after its sample still answers it (integrated ahead
+                # now) instead of waiting for the executor after this tick and acting a period late
+                polled, self._spin_waiting = self._polled, True
                 while clock() < deadline:
-                    pass             # busy-wait the last spin_wait: a sleep or a wait wakes ~0.1-0.2 ms late here
+                    for subscription in polled:
+                        subscription.poll()
+                self._spin_waiting = False
                 self.on_tick(clock())
             return
         if self.core.lockstep:
@@ -309,7 +320,7 @@ class DriverNode(Node):
                 self.core.integrate_ahead()
                 self._ready = self.state_message()
                 self._applied_ns = arrival_ns
-                if self.deferred.pending:
+                if self.deferred.pending and not self._spin_waiting:   # in the busy-wait the sample time is near
                     self.deferred.run()
         if outcome.reason is not None:
             self.warnings.note(f"goal_{kind} rejected: {outcome.reason}", outcome.detail)

@@ -750,3 +750,49 @@ def test_realtime_diagnostics_wait_for_the_next_applied_command_while_commands_c
         if node is not None:     # also after a failure: a node left in the graph would answer no later test
             node.destroy_node()
         rclpy.shutdown()
+
+
+def test_realtime_command_arriving_during_the_busy_wait_answers_its_sample():
+    """Issue 11, the first answer within one period: a command that reaches the realtime driver while it busy-waits
+    the last `spin_wait` before the next sample is taken there (`JointStateSubscription.poll`) and answers the
+    sample it was stamped for: that sample counts as answered (latency < one period) and the next period is
+    integrated with it, so the sample after carries its current. Without the poll the command waited for the
+    executor after the tick (a period late, or, as here with no executor, never). 50 Hz and spin_wait 10 ms (its
+    largest, half a period), so that the command is certainly waiting in the busy-wait; no executor: only the poll
+    can take it."""
+    import rclpy
+
+    from omx_control.ros.runtime import NEWEST_QOS
+    from omx_sim_driver.node import DriverNode
+    rclpy.init(args=["--ros-args", "-p", "mode:=realtime", "-p", "rate:=50.0", "-p", "spin_wait:=0.01",
+                     "-p", "time_slice:=0.0", "-p", "quantize:=false"],
+               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    node = commander = None
+    try:
+        node = DriverNode()
+        commander = rclpy.create_node("test_busy_wait_commander")
+        pub = commander.create_publisher(JointState, "goal_current", NEWEST_QOS)
+        deadline = time.monotonic() + 10.0
+        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert pub.get_subscription_count() >= 1
+        for _ in range(3):
+            node.on_spin()                               # the third spin starts the sample clock: sample 0 out
+        assert node.scheduler is not None and node.latency.answers == 0
+        msg = JointState(name=list(NAMES), effort=[0.25, 0.0, 0.0, 0.0])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(node.core.published_stamp_ns, 1_000_000_000)
+        pub.publish(msg)
+        # into the busy-wait (the last 10 ms of the 20 ms period) with the command delivered to the reader meanwhile
+        while time.monotonic_ns() < node.scheduler.next_deadline_ns - 7_000_000:
+            time.sleep(0.001)
+        node.on_spin()                                   # busy-waits to the sample time, polling; then sample 1
+        assert node.latency.answers == 1, node.latency.stats(2)
+        assert node.latency.first_ns < node.core.period_ns
+        assert node.core.accepted == 1
+        _stamp, _q, _dq, effort = node.core.sample()
+        assert effort[0] == pytest.approx(0.25 * node.core.k_t[0], rel=1e-6)   # sample 1: the command in force
+    finally:
+        for n in (commander, node):
+            if n is not None:
+                n.destroy_node()
+        rclpy.shutdown()

@@ -742,6 +742,20 @@ class JointStateSubscription:
                 self.skipped += index
                 return
 
+    def poll(self) -> int:
+        """Take and deliver what is waiting now, as the executor's callback would, from outside the executor (the
+        realtime driver's busy-wait before a sample: a command that arrives then answers the sample it was sent
+        for, not the next one). The executor's event for a message taken here finds nothing and calls nothing.
+        Returns the count taken (~1.3 µs a call when none waits)."""
+        handle = self.subscription.handle
+        with handle:
+            taken = handle.take_message(JointState, True)
+        if taken is None:
+            return 0
+        before = self.taken
+        self._on_bytes(taken[0])
+        return self.taken - before
+
     def _deliver(self, data):
         """The bytes to `fast` (if any), else, or when it returns None, read into a Sample for `callback`."""
         if self.fast is not None:
