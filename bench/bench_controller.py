@@ -16,6 +16,9 @@ command at the driver's callback − the stamp (sample time) of the state it ans
 answers later than one period, and the fraction of published states without an answer. Only the two loop
 processes run during a phase (this process listens to diagnostics at 2 Hz), so nothing else shares the
 2 cores; with `--busy`, one CPU-bound process (a Python busy loop) runs beside them through every phase.
+Each phase also prints the hypervisor's steal time over it (/proc/stat, % of all CPU time): this VM shares its host,
+and a phase with steal measures the host as much as the node (2026-12-25: an echo phase with 9-49 jiffies/s of steal,
+up to a quarter of the machine, had p99 4.1 ms and 508 missed periods; the phases without, 0.5-1.3 ms).
 Targets: controller p99 within 1.2x the echo's in every round (issue 11); p99 <= 1 ms, <= 0.1 % unanswered
 (issue 4).
 On a loaded machine the realtime driver misses periods (it then integrates two with one command:
@@ -110,6 +113,23 @@ def tick_cost(samples=5000):
     return costs
 
 
+def cpu_jiffies():
+    """(steal, total) jiffies of all CPUs so far (/proc/stat): the time the hypervisor ran something else while this
+    VM wanted the CPU, beside everything counted. (0, 0) where there is no /proc/stat."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(v) for v in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return 0, 0
+    steal = fields[7] if len(fields) > 7 else 0
+    return steal, sum(fields[:8])
+
+
+def steal_percent(before, after):
+    total = after[1] - before[1]
+    return 100.0 * (after[0] - before[0]) / total if total > 0 else float("nan")
+
+
 def percentiles(values_ns):
     import numpy as np
     v = np.asarray(values_ns, dtype=float) * 1e-6
@@ -190,11 +210,12 @@ class Phase:
             if goals:
                 while goal.get_subscription_count() == 0:
                     spin_for(0.05)
-            t0 = time.monotonic()
+            t0, jiffies = time.monotonic(), cpu_jiffies()
             for k, target in enumerate(goals):
                 goal.publish(joint_state(NAMES, 0, position=target))
                 spin_for(args.duration * (k + 1) / len(goals) - (time.monotonic() - t0))
             spin_for(args.duration - (time.monotonic() - t0))
+            steal = steal_percent(jiffies, cpu_jiffies())
             latest.pop("bus", None)
             while "bus" not in latest:                      # the next diagnostics message
                 spin_for(0.05)
@@ -212,6 +233,7 @@ class Phase:
                 out.close()
             executor.shutdown()
             node.destroy_node()
+        last["steal_percent"] = steal
         return startup, last
 
 
@@ -277,7 +299,7 @@ def main():
     row("controller diagnostics (1 Hz)", percentiles(costs["publish_diagnostics"][2:]))
     print(f"  in the loop, at the driver: command arrival − state stamp, ms ({args.duration:g} s after a 2 s warm-up"
           f" and ~/reset_statistics):")
-    print(head + f" {'late':>7s} {'unanswered':>10s} {'missed periods':>14s}")
+    print(head + f" {'late':>7s} {'unanswered':>10s} {'missed periods':>14s} {'steal':>6s}")
     ratios, p99s = [], {"echo": [], "controller": []}
     for k, result in enumerate(rounds):
         figures = {}
@@ -286,7 +308,8 @@ def main():
             p = {key: 1e3 * float(last[f"answer_latency_{key}_s"]) for key in ("p50", "p99", "p999", "max")}
             unanswered = float(last["unanswered_fraction"])
             row(f"round {k}: " + ("baseline echo node" if name == "echo" else "controller goal_current"), p,
-                f" {int(last['late_answers']):7d} {100 * unanswered:9.3f}% {int(last['missed_periods']):14d}")
+                f" {int(last['late_answers']):7d} {100 * unanswered:9.3f}% {int(last['missed_periods']):14d}"
+                f" {last['steal_percent']:5.1f}%")
             figures[name] = (p, unanswered)
             p99s[name].append(p["p99"])
         ratios.append(figures["controller"][0]["p99"] / figures["echo"][0]["p99"])
