@@ -4,9 +4,10 @@ Thin: parameters -> DriverConfig, messages <-> arrays, everything else in omx_si
 Topics: subscribes `goal_current` (A) and `goal_effort` (N·m), publishes `joint_states` (rad, rad/s,
 effort N·m = k_t × present current, stamp = sample time), `diagnostics` and, in lockstep, `clock`.
 Realtime: one thread does everything. The executor waits for commands until just before the next sample time
-(run_node asks `spin_timeout_s`), the node busy-waits the last `spin_wait`, taking any command that arrives meanwhile
-(so it still answers its sample), and publishes the sample at its time (`on_spin` -> `on_tick`); a command answering the newest sample (its stamp) gets the next period integrated at
-once in the command callback (DriverCore.integrate_ahead), so the tick only publishes. (A separate period thread
+(run_node asks `spin_timeout_s`), the node busy-waits the last `spin_wait`, taking any command that arrives
+meanwhile (so it still answers its sample), and publishes the sample at its time (`on_spin` -> `on_tick`); a
+command answering the newest sample (its stamp) gets the next period integrated at once in the command callback
+(DriverCore.integrate_ahead), so the tick only publishes. (A separate period thread
 was measured here to cost the loop 7-13 % of its samples unanswered, against 1-3 %: the two threads fought for
 the GIL at 1 kHz.) Diagnostics report how long after its sample time each state was answered
 (`answer_latency_*`, measured at the command callback's entry, monotonic clock).
@@ -88,9 +89,9 @@ class DriverNode(Node):
             self.command_sub = self.create_subscription(Float64MultiArray, self.command_topic, self.on_forward,
                                                         command_qos, raw=True)
         else:
-            self._command_subs = (
-                subscribe_joint_states(self, "goal_current", self.on_goal_current, command_qos, self.names, ("effort",)),
-                subscribe_joint_states(self, "goal_effort", self.on_goal_effort, command_qos, self.names, ("effort",)))
+            self._command_subs = tuple(
+                subscribe_joint_states(self, f"goal_{kind}", callback, command_qos, self.names, ("effort",))
+                for kind, callback in (("current", self.on_goal_current), ("effort", self.on_goal_effort)))
         self.create_service(Trigger, "~/reboot", self.on_reboot)
         self.create_service(SetBool, "~/torque_enable", self.on_torque_enable)
         self.create_service(Trigger, "~/reset_statistics", self.on_reset_statistics)

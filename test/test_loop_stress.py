@@ -154,9 +154,9 @@ def test_flood_of_malformed_messages_on_every_input_keeps_the_loop(tmp_path, loa
         # measured here: the flood costs 0-1 points idle (each of its 600 deliveries a second wakes a DDS thread
         # and the executor of a node, ~50 µs each on this VM; refusing the message itself is 2-40 µs; 2-9 points
         # before run_node kept large allocations on the heap: each 0.72 MB trajectory's take page-faulted for
-        # 1.3 ms), and its own CPU beside a CPU-bound process; the windows themselves scatter by several points, and by 12 on a
-        # loaded CI host (65.7 % in one window), so the comparison is bench_loop_stress's. Here: the loop is kept
-        # (before issue 11 a flood stalled deliveries until the watchdog cut the arm, answering ~0 %).
+        # 1.3 ms), and its own CPU beside a CPU-bound process; the windows themselves scatter by several points,
+        # and by 12 on a loaded CI host (65.7 % in one window), so the comparison is bench_loop_stress's. Here:
+        # the loop is kept (before issue 11 a flood stalled deliveries until the watchdog cut the arm, ~0 %).
         assert during >= 0.5
         status, bus = loop.loop_status(), loop.bus()
         # joint_states: each malformed one refused, or passed over unread when a newer state waited
