@@ -88,6 +88,7 @@ class DriverNode(Node):
             self.forward_reader = Float64ArrayReader(len(self.names))
             self.command_sub = self.create_subscription(Float64MultiArray, self.command_topic, self.on_forward,
                                                         command_qos, raw=True)
+            self._command_subs = ()      # none polled in the busy-wait: the newest command is written at the tick
         else:
             self._command_subs = tuple(
                 subscribe_joint_states(self, f"goal_{kind}", callback, command_qos, self.names, ("effort",))
@@ -102,10 +103,7 @@ class DriverNode(Node):
         self.create_timer(1.0 / self.diagnostics_rate, lambda: self.deferred.request(self.publish_diagnostics),
                           clock=steady)
         self.scheduler = None
-        # realtime dynamixel: the command subscriptions polled during the busy-wait (ros2_control writes its newest
-        # command at the tick anyway); True while polling: the deferred work waits for a command outside it
-        self._polled = () if self.ros2_control or self.core.lockstep else self._command_subs
-        self._spin_waiting = False
+        self._spin_waiting = False       # True while the busy-wait polls: deferred work waits for a later command
         self._catch_up_ns = int(CATCH_UP_BUDGET_S * 1e9)
         self._spin_ns = int(min(self.spin_wait, 0.5 / self.core.config.rate_hz) * 1e9)
         self.priority_status = "0 (normal scheduling)"
@@ -130,7 +128,7 @@ class DriverNode(Node):
                 # busy-wait the last spin_wait (a sleep or a wait wakes ~0.1-0.2 ms late here), taking the commands
                 # that arrive meanwhile: one that comes 0.8-1 ms after its sample still answers it (integrated ahead
                 # now) instead of waiting for the executor after this tick and acting a period late
-                polled, self._spin_waiting = self._polled, True
+                polled, self._spin_waiting = self._command_subs, True
                 while clock() < deadline:
                     for subscription in polled:
                         subscription.poll()

@@ -722,14 +722,9 @@ class JointStateSubscription:
         # The executor takes one message per "new message" event. Twice in ~20 bench runs on a loaded machine
         # every answer came a constant 284 / 588 ms late: a queue that never drained. So a waiting message never
         # depends on a later event: take whatever else is waiting after each one (~1 µs when the queue is empty).
-        handle = self.subscription.handle
         batch = [data]
-        while True:
-            with handle:
-                taken = handle.take_message(JointState, True)
-            if taken is None:
-                break
-            batch.append(taken[0])
+        while (taken := self._take()) is not None:
+            batch.append(taken)
         self.taken += len(batch)
         if not self.newest_only:
             for item in batch:
@@ -742,19 +737,21 @@ class JointStateSubscription:
                 self.skipped += index
                 return
 
-    def poll(self) -> int:
+    def poll(self) -> None:
         """Take and deliver what is waiting now, as the executor's callback would, from outside the executor (the
         realtime driver's busy-wait before a sample: a command that arrives then answers the sample it was sent
         for, not the next one). The executor's event for a message taken here finds nothing and calls nothing.
-        Returns the count taken (~1.3 µs a call when none waits)."""
+        ~1.3 µs a call when nothing waits."""
+        data = self._take()
+        if data is not None:
+            self._on_bytes(data)
+
+    def _take(self):
+        """The bytes of the oldest waiting message, or None."""
         handle = self.subscription.handle
         with handle:
             taken = handle.take_message(JointState, True)
-        if taken is None:
-            return 0
-        before = self.taken
-        self._on_bytes(taken[0])
-        return self.taken - before
+        return None if taken is None else taken[0]
 
     def _deliver(self, data):
         """The bytes to `fast` (if any), else, or when it returns None, read into a Sample for `callback`."""
